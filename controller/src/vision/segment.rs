@@ -1,0 +1,65 @@
+//! HSV segmentation of the sand and of the blue tool tip (OpenCV `cvtColor` to HSV,
+//! `inRange`, morphological opening/closing).
+
+use image::{GrayImage, RgbImage};
+use opencv::core::{self, Mat, Scalar};
+use opencv::imgproc;
+
+use crate::cv;
+use crate::error::Result;
+use crate::params::{HsvRange, SegmentationParams};
+
+/// The 8-bit HSV image (OpenCV convention, `H` in `0..=180`) of an RGB image.
+fn hsv(img: &RgbImage) -> Result<Mat> {
+    let src = cv::rgb_mat("segmentation", img)?;
+    let mut out = Mat::default();
+    imgproc::cvt_color(&src, &mut out, imgproc::COLOR_RGB2HSV, 0)?;
+    Ok(out)
+}
+
+fn in_range(hsv: &Mat, r: &HsvRange) -> Result<Mat> {
+    let lo = Scalar::new(r.h_min.into(), r.s_min.into(), r.v_min.into(), 0.0);
+    let hi = Scalar::new(r.h_max.into(), r.s_max.into(), r.v_max.into(), 0.0);
+    let mut out = Mat::default();
+    core::in_range(hsv, &lo, &hi, &mut out)?;
+    Ok(out)
+}
+
+/// Sand and tool masks of one image (255 = in, 0 = out), as OpenCV `Mat`s.
+pub(crate) struct Masks {
+    pub sand: Mat,
+    pub tool: Mat,
+}
+
+/// Both masks from one HSV conversion.
+pub(crate) fn masks(img: &RgbImage, p: &SegmentationParams) -> Result<Masks> {
+    let hsv = hsv(img)?;
+    let sand_raw = in_range(&hsv, &p.sand)?;
+    // Opening drops crumbs on the floor and specks of bright floor; closing then fills the dark
+    // cracks of the sand's texture.
+    let sand_open = cv::morph(&sand_raw, imgproc::MORPH_OPEN, p.sand_kernel_px)?;
+    let sand = cv::morph(&sand_open, imgproc::MORPH_CLOSE, p.sand_kernel_px)?;
+    let tool_raw = in_range(&hsv, &p.tool)?;
+    let tool = cv::morph(&tool_raw, imgproc::MORPH_OPEN, p.tool_kernel_px)?;
+    Ok(Masks { sand, tool })
+}
+
+/// The sand mask of an RGB image: 255 where the pixel is sand (low saturation, bright), 0
+/// elsewhere, after an opening and a closing with a `sand_kernel_px` ellipse.
+pub fn sand_mask(img: &RgbImage, params: &SegmentationParams) -> Result<GrayImage> {
+    cv::to_gray_image(&masks(img, params)?.sand)
+}
+
+/// The tool-tip mask of an RGB image: 255 where the pixel is saturated blue, after an opening.
+pub fn tool_mask(img: &RgbImage, params: &SegmentationParams) -> Result<GrayImage> {
+    cv::to_gray_image(&masks(img, params)?.tool)
+}
+
+/// Fraction of the non-zero pixels of a mask, in `[0, 1]` (0 for an empty mask).
+pub fn mask_fraction(mask: &GrayImage) -> f64 {
+    let n = mask.as_raw().len();
+    if n == 0 {
+        return 0.0;
+    }
+    mask.as_raw().iter().filter(|&&b| b != 0).count() as f64 / n as f64
+}

@@ -1,0 +1,338 @@
+//! Validation of scene files at the boundary: every error names the file and the field.
+
+use crate::{InitialSand, RegionM, Scene, ScriptedAction, Target};
+use std::path::{Path, PathBuf};
+
+/// Everything that can be wrong with a scene.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("cannot read scene file {}: {message}", file.display())]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        message: String,
+    },
+    /// The TOML is malformed or a field has the wrong type (the message names the key and line).
+    #[error("malformed scene file {}: {message}", file.display())]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// The parser's message, with the offending key and line.
+        message: String,
+    },
+    /// A field has a value outside its domain.
+    #[error("invalid scene file {}: field `{field}`: {reason}", file.display())]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// Dotted path of the field, e.g. `initial.region.x_m`.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// No built-in scene by that name and no such file.
+    #[error("no scene named `{name}` (built-in scenes: {known}) and no such file")]
+    UnknownScene {
+        /// What was asked for.
+        name: String,
+        /// The built-in names.
+        known: String,
+    },
+}
+
+struct Checker<'a> {
+    file: &'a Path,
+}
+
+impl Checker<'_> {
+    fn fail(&self, field: &str, reason: impl Into<String>) -> SceneError {
+        SceneError::Invalid {
+            file: self.file.to_path_buf(),
+            field: field.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    fn finite(&self, field: &str, v: f64) -> Result<(), SceneError> {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(self.fail(field, format!("must be a finite number, got {v}")))
+        }
+    }
+
+    fn positive(&self, field: &str, v: f64) -> Result<(), SceneError> {
+        self.finite(field, v)?;
+        if v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(field, format!("must be > 0, got {v}")))
+        }
+    }
+
+    fn non_negative(&self, field: &str, v: f64) -> Result<(), SceneError> {
+        self.finite(field, v)?;
+        if v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(field, format!("must be >= 0, got {v}")))
+        }
+    }
+
+    fn range(&self, field: &str, r: [f64; 2]) -> Result<(), SceneError> {
+        self.finite(field, r[0])?;
+        self.finite(field, r[1])?;
+        if r[0] < r[1] {
+            Ok(())
+        } else {
+            Err(self.fail(
+                field,
+                format!("must be [min, max] with min < max, got {r:?}"),
+            ))
+        }
+    }
+
+    fn region_inside(
+        &self,
+        field: &str,
+        region: &RegionM,
+        half: [f64; 2],
+    ) -> Result<(), SceneError> {
+        self.range(&format!("{field}.x_m"), region.x_m)?;
+        self.range(&format!("{field}.y_m"), region.y_m)?;
+        let tol = 1e-9;
+        if region.x_m[0] < -half[0] - tol || region.x_m[1] > half[0] + tol {
+            return Err(self.fail(
+                &format!("{field}.x_m"),
+                format!(
+                    "{:?} lies outside the sandbox (x in [{}, {}])",
+                    region.x_m, -half[0], half[0]
+                ),
+            ));
+        }
+        if region.y_m[0] < -half[1] - tol || region.y_m[1] > half[1] + tol {
+            return Err(self.fail(
+                &format!("{field}.y_m"),
+                format!(
+                    "{:?} lies outside the sandbox (y in [{}, {}])",
+                    region.y_m, -half[1], half[1]
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn point_inside(&self, field: &str, p: [f64; 2], half: [f64; 2]) -> Result<(), SceneError> {
+        self.finite(field, p[0])?;
+        self.finite(field, p[1])?;
+        if p[0].abs() > half[0] || p[1].abs() > half[1] {
+            return Err(self.fail(field, format!("{p:?} lies outside the sandbox")));
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// Checks every field's domain; `file` names the source in the error.
+    pub fn validate(&self, file: &Path) -> Result<(), SceneError> {
+        let c = Checker { file };
+        if self.name.trim().is_empty() {
+            return Err(c.fail("name", "must not be empty"));
+        }
+        let sb = &self.sandbox;
+        c.positive("sandbox.inner_size_m[0]", sb.inner_size_m[0])?;
+        c.positive("sandbox.inner_size_m[1]", sb.inner_size_m[1])?;
+        c.positive("sandbox.wall_height_m", sb.wall_height_m)?;
+        c.positive("sandbox.wall_thickness_m", sb.wall_thickness_m)?;
+        let half = [sb.inner_size_m[0] / 2.0, sb.inner_size_m[1] / 2.0];
+
+        let cam = &self.camera;
+        if cam.width_px == 0 || cam.height_px == 0 {
+            return Err(c.fail("camera.width_px", "image size must be non-zero"));
+        }
+        c.positive("camera.fx_px", cam.fx_px)?;
+        c.positive("camera.fy_px", cam.fy_px)?;
+        c.finite("camera.cx_px", cam.cx_px)?;
+        c.finite("camera.cy_px", cam.cy_px)?;
+        c.finite("camera.yaw_rad", cam.yaw_rad)?;
+        c.finite("camera.center_m", cam.center_m[0])?;
+        c.finite("camera.center_m", cam.center_m[1])?;
+        if !(cam.height_m > sb.wall_height_m) {
+            return Err(c.fail(
+                "camera.height_m",
+                format!(
+                    "camera at {} m must be above the walls ({} m)",
+                    cam.height_m, sb.wall_height_m
+                ),
+            ));
+        }
+
+        let m = &self.material;
+        c.positive("material.grain_radius_m", m.grain_radius_m)?;
+        if m.grain_radius_m > 0.02 {
+            return Err(c.fail(
+                "material.grain_radius_m",
+                format!("{} m is not a sand grain (max 0.02 m)", m.grain_radius_m),
+            ));
+        }
+        c.positive(
+            "material.grain_density_kg_per_m3",
+            m.grain_density_kg_per_m3,
+        )?;
+        c.non_negative("material.friction", m.friction)?;
+        c.non_negative("material.bond_number", m.bond_number)?;
+        c.non_negative("material.cohesion_gap_ratio", m.cohesion_gap_ratio)?;
+
+        match &self.initial {
+            InitialSand::FlatBed { region, height_m } => {
+                c.region_inside("initial.region", region, half)?;
+                c.positive("initial.height_m", *height_m)?;
+                if *height_m < 2.0 * m.grain_radius_m {
+                    return Err(c.fail(
+                        "initial.height_m",
+                        format!(
+                            "{height_m} m is less than one grain diameter ({} m)",
+                            2.0 * m.grain_radius_m
+                        ),
+                    ));
+                }
+            }
+            InitialSand::Piles {
+                region,
+                base_height_m,
+                piles,
+            } => {
+                c.region_inside("initial.region", region, half)?;
+                c.non_negative("initial.base_height_m", *base_height_m)?;
+                if piles.is_empty() && *base_height_m <= 0.0 {
+                    return Err(c.fail("initial.piles", "no piles and no base layer: no sand"));
+                }
+                for (i, p) in piles.iter().enumerate() {
+                    c.point_inside(&format!("initial.piles[{i}].center_m"), p.center_m, half)?;
+                    c.positive(&format!("initial.piles[{i}].radius_m"), p.radius_m)?;
+                    c.positive(&format!("initial.piles[{i}].height_m"), p.height_m)?;
+                }
+            }
+            InitialSand::Loose {
+                region,
+                mean_height_m,
+                roughness_m,
+            } => {
+                c.region_inside("initial.region", region, half)?;
+                c.positive("initial.mean_height_m", *mean_height_m)?;
+                c.non_negative("initial.roughness_m", *roughness_m)?;
+            }
+        }
+        let top = match &self.initial {
+            InitialSand::FlatBed { height_m, .. } => *height_m,
+            InitialSand::Piles {
+                base_height_m,
+                piles,
+                ..
+            } => piles
+                .iter()
+                .map(|p| p.height_m)
+                .fold(*base_height_m, f64::max),
+            InitialSand::Loose {
+                mean_height_m,
+                roughness_m,
+                ..
+            } => mean_height_m + roughness_m,
+        };
+        if top > sb.wall_height_m * 1.5 {
+            return Err(c.fail(
+                "initial",
+                format!(
+                    "sand up to {top} m is far above the {} m walls",
+                    sb.wall_height_m
+                ),
+            ));
+        }
+
+        match &self.target {
+            Target::Scripted { actions } => {
+                if actions.is_empty() {
+                    return Err(c.fail("target.actions", "a scripted target needs actions"));
+                }
+                for (i, a) in actions.iter().enumerate() {
+                    match a {
+                        ScriptedAction::Push {
+                            from_m,
+                            to_m,
+                            yaw_rad,
+                        } => {
+                            c.point_inside(&format!("target.actions[{i}].from_m"), *from_m, half)?;
+                            c.point_inside(&format!("target.actions[{i}].to_m"), *to_m, half)?;
+                            c.finite(&format!("target.actions[{i}].yaw_rad"), *yaw_rad)?;
+                        }
+                        ScriptedAction::Tap { at_m, bottom_z_m } => {
+                            c.point_inside(&format!("target.actions[{i}].at_m"), *at_m, half)?;
+                            c.non_negative(
+                                &format!("target.actions[{i}].bottom_z_m"),
+                                *bottom_z_m,
+                            )?;
+                        }
+                    }
+                }
+            }
+            Target::Image { path } => {
+                if path.as_os_str().is_empty() {
+                    return Err(c.fail("target.path", "must name an image file"));
+                }
+            }
+        }
+
+        let r = &self.robot;
+        c.finite("robot.base_yaw_rad", r.base_yaw_rad)?;
+        let (w, h) = (f64::from(cam.width_px), f64::from(cam.height_px));
+        for (i, v) in r.home_px.iter().enumerate() {
+            c.finite("robot.home_px", *v)?;
+            let lim = if i == 0 { w } else { h };
+            if *v < 0.0 || *v > lim {
+                return Err(c.fail(
+                    "robot.home_px",
+                    format!("{:?} lies outside the {w} x {h} image", r.home_px),
+                ));
+            }
+        }
+        c.positive("robot.travel_height_m", r.travel_height_m)?;
+        c.non_negative("robot.push_height_m", r.push_height_m)?;
+        c.non_negative("robot.tap_height_m", r.tap_height_m)?;
+        if r.travel_height_m <= r.push_height_m || r.travel_height_m <= r.tap_height_m {
+            return Err(c.fail(
+                "robot.travel_height_m",
+                "must be above the push and tap heights",
+            ));
+        }
+        c.positive("robot.speed_xy_m_per_s", r.speed_xy_m_per_s)?;
+        c.positive("robot.speed_z_m_per_s", r.speed_z_m_per_s)?;
+        c.positive("robot.yaw_rate_rad_per_s", r.yaw_rate_rad_per_s)?;
+
+        if !self.workspace_px.is_empty() && self.workspace_px.len() < 3 {
+            return Err(c.fail(
+                "workspace_px",
+                format!(
+                    "a polygon needs at least 3 vertices, got {}",
+                    self.workspace_px.len()
+                ),
+            ));
+        }
+        for (i, p) in self.workspace_px.iter().enumerate() {
+            c.finite(&format!("workspace_px[{i}]"), p[0])?;
+            c.finite(&format!("workspace_px[{i}]"), p[1])?;
+        }
+
+        let p = &self.protocol;
+        if p.schedule.is_empty() {
+            return Err(c.fail("protocol.schedule", "must list at least one action type"));
+        }
+        c.positive("protocol.alpha", p.alpha)?;
+        c.non_negative("protocol.target_error", p.target_error)?;
+        if p.max_iterations == 0 {
+            return Err(c.fail("protocol.max_iterations", "must be at least 1"));
+        }
+        Ok(())
+    }
+}

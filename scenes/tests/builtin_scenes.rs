@@ -1,0 +1,90 @@
+//! Every built-in scene parses and validates, and malformed scene files are rejected with an
+//! error that names the file and the offending field.
+
+use sandservo_scenes::{Scene, SceneError, builtin};
+use std::path::Path;
+
+#[test]
+fn every_builtin_scene_parses_and_validates() {
+    assert!(builtin().len() >= 3);
+    for b in builtin() {
+        let scene = Scene::builtin(b.name).unwrap_or_else(|e| panic!("{}: {e}", b.name));
+        assert_eq!(scene.name, b.name, "file name and `name` field agree");
+        assert!(
+            !scene.description.is_empty(),
+            "{} has a description",
+            b.name
+        );
+    }
+}
+
+#[test]
+fn builtin_names_are_unique() {
+    let mut names: Vec<_> = builtin().iter().map(|b| b.name).collect();
+    names.sort_unstable();
+    names.dedup();
+    assert_eq!(names.len(), builtin().len());
+}
+
+fn push_small_with(find: &str, replace: &str) -> String {
+    let text = builtin()
+        .iter()
+        .find(|b| b.name == "push_small")
+        .map(|b| b.toml)
+        .expect("push_small is built in");
+    assert!(text.contains(find), "fixture text `{find}` present");
+    text.replacen(find, replace, 1)
+}
+
+#[test]
+fn negative_radius_is_rejected_naming_file_and_field() {
+    let text = push_small_with("grain_radius_m = 0.004", "grain_radius_m = -0.004");
+    let err = Scene::from_toml_str(&text, Path::new("bad/radius.toml")).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, SceneError::Invalid { .. }), "{msg}");
+    assert!(msg.contains("bad/radius.toml"), "{msg}");
+    assert!(msg.contains("material.grain_radius_m"), "{msg}");
+}
+
+#[test]
+fn bed_outside_the_box_is_rejected() {
+    let text = push_small_with("x_m = [-0.12, -0.02]", "x_m = [-0.30, -0.02]");
+    let msg = Scene::from_toml_str(&text, Path::new("wide.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("initial.region.x_m"), "{msg}");
+    assert!(msg.contains("outside the sandbox"), "{msg}");
+}
+
+#[test]
+fn malformed_toml_names_the_file_and_key() {
+    let text = push_small_with("height_m = 0.016", "height_m = \"tall\"");
+    let err = Scene::from_toml_str(&text, Path::new("typo.toml")).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, SceneError::Parse { .. }), "{msg}");
+    assert!(msg.contains("typo.toml"), "{msg}");
+    assert!(msg.contains("height_m"), "{msg}");
+}
+
+#[test]
+fn unknown_fields_are_rejected() {
+    let text = push_small_with("seed = 7", "seed = 7\ncolour = \"red\"");
+    let msg = Scene::from_toml_str(&text, Path::new("extra.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("colour"), "{msg}");
+}
+
+#[test]
+fn unknown_scene_lists_the_builtins() {
+    let msg = Scene::load("no_such_scene").unwrap_err().to_string();
+    assert!(msg.contains("push_small"), "{msg}");
+}
+
+#[test]
+fn schedule_repeats_its_last_entry() {
+    let scene = Scene::builtin("push_small").expect("built in");
+    let p = &scene.protocol;
+    assert_eq!(p.scheduled(1), p.schedule[0]);
+    assert_eq!(p.scheduled(100), *p.schedule.last().expect("non-empty"));
+}

@@ -1,0 +1,160 @@
+//! Initial-condition builders: grain centres filling a height profile on the floor.
+//!
+//! Grains are "rained": laid on a loose staggered lattice (in-layer spacing `2.6 r`, layers
+//! `1.85 r` apart, alternate layers offset by half a spacing) with a seeded jitter of `0.2 r`,
+//! so that no two overlap, then left to fall and settle into a disordered packing. A crystal
+//! would hold vertical faces by geometry alone, hiding what cohesion does; a rained packing
+//! slumps without cohesion as dry sand does. The lattice is filled to `h(x, y) / SHRINK`,
+//! where `SHRINK` is the loose-to-settled height ratio, so the settled bed has the scene's
+//! height.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sandservo_scenes::{InitialSand, RegionM};
+
+/// Settled over loose height of a rained bed (packing fraction ~0.34 loose, ~0.58 settled).
+pub const SHRINK: f64 = 0.6;
+
+/// Height of the initial sand's surface at `(x, y)`, metres (0 outside its region).
+pub fn surface_height_m(initial: &InitialSand, bumps: &[Bump], x: f64, y: f64) -> f64 {
+    let r = initial.region();
+    if x < r.x_m[0] || x > r.x_m[1] || y < r.y_m[0] || y > r.y_m[1] {
+        return 0.0;
+    }
+    match initial {
+        InitialSand::FlatBed { height_m, .. } => *height_m,
+        InitialSand::Piles {
+            base_height_m,
+            piles,
+            ..
+        } => piles.iter().fold(*base_height_m, |h, p| {
+            let d2 = ((x - p.center_m[0]).powi(2) + (y - p.center_m[1]).powi(2)) / p.radius_m.powi(2);
+            // A smooth mound: a raised cosine (flat top, sloping flanks).
+            let mound = if d2 < 1.0 {
+                p.height_m * 0.5 * (1.0 + (std::f64::consts::PI * d2.sqrt()).cos())
+            } else {
+                0.0
+            };
+            h.max(mound)
+        }),
+        InitialSand::Loose {
+            mean_height_m,
+            roughness_m,
+            ..
+        } => {
+            let s: f64 = bumps.iter().map(|b| b.at(x, y)).sum();
+            (mean_height_m + roughness_m * s).max(0.0)
+        }
+    }
+}
+
+/// One seeded bump of the loose-sand profile: a Gaussian of unit-ish amplitude.
+#[derive(Debug, Clone, Copy)]
+pub struct Bump {
+    center_m: [f64; 2],
+    sigma_m: f64,
+    amplitude: f64,
+}
+
+impl Bump {
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let d2 = (x - self.center_m[0]).powi(2) + (y - self.center_m[1]).powi(2);
+        self.amplitude * (-d2 / (2.0 * self.sigma_m * self.sigma_m)).exp()
+    }
+}
+
+/// Seeded bumps for loose sand (empty for the other kinds).
+pub fn bumps(initial: &InitialSand, seed: u64) -> Vec<Bump> {
+    let InitialSand::Loose { region, .. } = initial else {
+        return Vec::new();
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6c6f_6f73_6573_616e);
+    let RegionM { x_m, y_m } = *region;
+    let area = (x_m[1] - x_m[0]) * (y_m[1] - y_m[0]);
+    let n = ((area / 0.002).ceil() as usize).clamp(4, 400);
+    (0..n)
+        .map(|_| Bump {
+            center_m: [rng.random_range(x_m[0]..x_m[1]), rng.random_range(y_m[0]..y_m[1])],
+            sigma_m: rng.random_range(0.01..0.025),
+            amplitude: rng.random_range(-1.0..1.0),
+        })
+        .collect()
+}
+
+/// Grain centres filling the initial sand, clipped to the sandbox interior.
+pub fn grain_centers(
+    initial: &InitialSand,
+    radius_m: f64,
+    inner_size_m: [f64; 2],
+    seed: u64,
+) -> Vec<[f64; 3]> {
+    let bumps = bumps(initial, seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let region = initial.region();
+    let r = radius_m;
+    let jitter = 0.2 * r;
+    let spacing = 2.6 * r;
+    // Keep a grain's surface at least a jitter away from the walls.
+    let x_lo = region.x_m[0].max(-inner_size_m[0] / 2.0 + r * 1.25);
+    let x_hi = region.x_m[1].min(inner_size_m[0] / 2.0 - r * 1.25);
+    let y_lo = region.y_m[0].max(-inner_size_m[1] / 2.0 + r * 1.25);
+    let y_hi = region.y_m[1].min(inner_size_m[1] / 2.0 - r * 1.25);
+    let dz = 1.85 * r;
+    let mut out = Vec::new();
+    let mut layer = 0usize;
+    loop {
+        let z = r * 1.01 + layer as f64 * dz;
+        let off = if layer % 2 == 1 { spacing / 2.0 } else { 0.0 };
+        let mut placed_any = false;
+        let mut y = y_lo + off;
+        while y <= y_hi + 1e-12 {
+            let mut x = x_lo + off;
+            while x <= x_hi + 1e-12 {
+                let h = surface_height_m(initial, &bumps, x, y);
+                // The grain's top must lie under the surface (half a radius of tolerance).
+                if h > 0.0 && z + 0.5 * r <= h / SHRINK {
+                    out.push([
+                        x + rng.random_range(-jitter..jitter),
+                        y + rng.random_range(-jitter..jitter),
+                        z,
+                    ]);
+                    placed_any = true;
+                }
+                x += spacing;
+            }
+            y += spacing;
+        }
+        if !placed_any && layer > 0 {
+            break;
+        }
+        layer += 1;
+        if layer > 200 {
+            break;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_bed_fills_its_region_and_nothing_else() {
+        let initial = InitialSand::FlatBed {
+            region: RegionM {
+                x_m: [-0.05, 0.0],
+                y_m: [-0.02, 0.02],
+            },
+            height_m: 0.02,
+        };
+        let g = grain_centers(&initial, 0.003, [0.2, 0.2], 1);
+        assert!(!g.is_empty());
+        for p in &g {
+            assert!(p[0] >= -0.05 - 0.001 && p[0] <= 0.001, "{p:?}");
+            assert!(p[2] + 0.003 <= 0.02 / SHRINK + 0.0015, "{p:?}");
+        }
+        // Same seed, same grains.
+        assert_eq!(g, grain_centers(&initial, 0.003, [0.2, 0.2], 1));
+    }
+}

@@ -1,0 +1,207 @@
+//! What the renderer can be asked for: which adapter, how things look, camera effects.
+//!
+//! Colours are in the camera's output space (what the 8-bit RGB image holds, divided by 255):
+//! the defaults were calibrated on the real RealSense images in `shared/real/images` (OpenCV
+//! HSV medians: sand S 6-8 / V 165-185, floor H 99 / S 145 / V 52, tool tip H 100 / S 255 /
+//! V 190-213), so a lit, flat, unoccluded surface shows its colour unchanged.
+
+use super::error::{RenderError, invalid_config};
+
+/// Environment variable forcing the CPU fallback adapter (`1`): Mesa's lavapipe under Vulkan.
+pub const ENV_FORCE_FALLBACK: &str = "SANDSERVO_WGPU_FALLBACK";
+/// Environment variable that turns a missing adapter into a test failure (`1`, set by CI).
+pub const ENV_REQUIRE_ADAPTER: &str = "SANDSERVO_REQUIRE_GPU_ADAPTER";
+
+/// Which wgpu adapter to render on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AdapterChoice {
+    /// Whatever wgpu offers first (a GPU when there is one, else a software adapter).
+    #[default]
+    Any,
+    /// Only a CPU "fallback" adapter (lavapipe): bit-stable across machines, slower.
+    CpuFallback,
+}
+
+impl AdapterChoice {
+    /// [`AdapterChoice::CpuFallback`] when `SANDSERVO_WGPU_FALLBACK=1`, else `Any`.
+    pub fn from_env() -> AdapterChoice {
+        if std::env::var(ENV_FORCE_FALLBACK).is_ok_and(|v| v == "1") {
+            AdapterChoice::CpuFallback
+        } else {
+            AdapterChoice::Any
+        }
+    }
+}
+
+/// Surface colours (camera output space, `0..1` per channel).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Appearance {
+    /// Sand colour of a grain of albedo 1.0, before lighting. Brighter than the real images'
+    /// median (174, 175, 170) because grain relief and occlusion darken the average pixel.
+    pub sand_rgb: [f32; 3],
+    /// Sandbox floor (real: H 99, S 145, V 52 -> RGB (22, 43, 52)).
+    pub floor_rgb: [f32; 3],
+    /// Sandbox walls (the same dark cardboard, a little darker).
+    pub wall_rgb: [f32; 3],
+    /// The table outside the box.
+    pub table_rgb: [f32; 3],
+    /// Tool tip (real: H 100, S 255, V ~200 -> RGB (0, 133, 200)).
+    pub tip_rgb: [f32; 3],
+    /// Tool handle (dark grey).
+    pub handle_rgb: [f32; 3],
+    /// How far the table lies below the sandbox floor's top face, metres (floor thickness).
+    pub table_drop_m: f32,
+}
+
+impl Default for Appearance {
+    fn default() -> Self {
+        let rgb = |r: f32, g: f32, b: f32| [r / 255.0, g / 255.0, b / 255.0];
+        Self {
+            sand_rgb: rgb(203.0, 204.0, 198.0),
+            floor_rgb: rgb(22.4, 43.1, 52.0),
+            wall_rgb: rgb(19.0, 36.0, 44.0),
+            table_rgb: rgb(30.0, 30.0, 32.0),
+            tip_rgb: rgb(0.0, 133.0, 200.0),
+            handle_rgb: rgb(44.0, 50.0, 54.0),
+            table_drop_m: 0.004,
+        }
+    }
+}
+
+/// Light and relief: an oblique key light plus ambient light, darkened where the surface is
+/// occluded (between grains, in grooves, at the foot of walls and piles).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lighting {
+    /// Direction the key light comes from, in the world `xy` plane, radians from `+x`
+    /// counter-clockwise (default 135 deg: from the image's upper left at camera yaw 0).
+    pub key_azimuth_rad: f32,
+    /// Elevation of the key light above the horizon, radians.
+    pub key_elevation_rad: f32,
+    /// Share of ambient light on a flat, unoccluded surface (the key light gives the rest).
+    pub ambient_fraction: f32,
+    /// How much each grain's own curvature tilts the shading normal (0: flat sand, 1: every
+    /// grain shaded as a full sphere). The real sand's grains are far below a pixel; ours are
+    /// a few pixels wide, so this is kept low.
+    pub grain_relief: f32,
+    /// Darkening of the gaps between grains (screen-space occlusion at the grain scale).
+    pub grain_occlusion: f32,
+    /// Darkening of grooves, footprints and the foot of piles and walls (occlusion over a few
+    /// grain diameters).
+    pub relief_occlusion: f32,
+    /// Darkening by cast shadows of the key light (heightfield shadows).
+    pub shadow_strength: f32,
+    /// Brightness lost in the image corners relative to the centre (lens vignetting).
+    pub vignetting: f32,
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Self {
+            key_azimuth_rad: 135f32.to_radians(),
+            key_elevation_rad: 50f32.to_radians(),
+            ambient_fraction: 0.45,
+            grain_relief: 0.45,
+            grain_occlusion: 0.55,
+            relief_occlusion: 0.6,
+            shadow_strength: 0.55,
+            vignetting: 0.12,
+        }
+    }
+}
+
+/// Seeded per-frame camera effects for robustness studies (all off by default, so the same
+/// state renders to the same image).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CameraEffects {
+    /// Seed of every random draw; frame `k` of a renderer draws from `(seed, k)`.
+    pub seed: u64,
+    /// Standard deviation of additive sensor noise, digital numbers (0..255 scale).
+    pub noise_std_dn: f32,
+    /// Standard deviation of a per-frame exposure gain, relative (0.05 = 5 %).
+    pub exposure_jitter: f32,
+    /// Standard deviation of per-frame, per-channel white-balance gains, relative.
+    pub white_balance_jitter: f32,
+}
+
+impl CameraEffects {
+    /// Whether any effect is on.
+    pub fn any(&self) -> bool {
+        self.noise_std_dn > 0.0 || self.exposure_jitter > 0.0 || self.white_balance_jitter > 0.0
+    }
+}
+
+/// Everything the renderer is configured with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderConfig {
+    /// Which adapter (default: [`AdapterChoice::from_env`]).
+    pub adapter: AdapterChoice,
+    /// Surface colours.
+    pub appearance: Appearance,
+    /// Light and relief.
+    pub lighting: Lighting,
+    /// Camera effects (off by default).
+    pub effects: CameraEffects,
+    /// Grains deeper than this many radii below the local top of the sand are not drawn: the
+    /// camera cannot see them (a coarse grid of top heights decides). `f32::INFINITY` draws
+    /// every grain.
+    pub cull_depth_radii: f32,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        Self {
+            adapter: AdapterChoice::from_env(),
+            appearance: Appearance::default(),
+            lighting: Lighting::default(),
+            effects: CameraEffects::default(),
+            cull_depth_radii: 2.0,
+        }
+    }
+}
+
+fn unit_rgb(field: &str, rgb: [f32; 3]) -> Result<(), RenderError> {
+    if rgb.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c)) {
+        Ok(())
+    } else {
+        Err(invalid_config(field, format!("{rgb:?}: each channel must be in 0..=1")))
+    }
+}
+
+fn in_range(field: &str, v: f32, lo: f32, hi: f32) -> Result<(), RenderError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid_config(field, format!("{v} must be in {lo}..={hi}")))
+    }
+}
+
+impl RenderConfig {
+    /// Checks every value against its domain.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        let a = &self.appearance;
+        unit_rgb("appearance.sand_rgb", a.sand_rgb)?;
+        unit_rgb("appearance.floor_rgb", a.floor_rgb)?;
+        unit_rgb("appearance.wall_rgb", a.wall_rgb)?;
+        unit_rgb("appearance.table_rgb", a.table_rgb)?;
+        unit_rgb("appearance.tip_rgb", a.tip_rgb)?;
+        unit_rgb("appearance.handle_rgb", a.handle_rgb)?;
+        in_range("appearance.table_drop_m", a.table_drop_m, 0.0, 1.0)?;
+        let l = &self.lighting;
+        in_range("lighting.key_azimuth_rad", l.key_azimuth_rad, -10.0, 10.0)?;
+        in_range("lighting.key_elevation_rad", l.key_elevation_rad, 0.05, std::f32::consts::FRAC_PI_2)?;
+        in_range("lighting.ambient_fraction", l.ambient_fraction, 0.0, 1.0)?;
+        in_range("lighting.grain_relief", l.grain_relief, 0.0, 1.0)?;
+        in_range("lighting.grain_occlusion", l.grain_occlusion, 0.0, 1.0)?;
+        in_range("lighting.relief_occlusion", l.relief_occlusion, 0.0, 1.0)?;
+        in_range("lighting.shadow_strength", l.shadow_strength, 0.0, 1.0)?;
+        in_range("lighting.vignetting", l.vignetting, 0.0, 0.9)?;
+        let e = &self.effects;
+        in_range("effects.noise_std_dn", e.noise_std_dn, 0.0, 64.0)?;
+        in_range("effects.exposure_jitter", e.exposure_jitter, 0.0, 0.5)?;
+        in_range("effects.white_balance_jitter", e.white_balance_jitter, 0.0, 0.5)?;
+        if !(self.cull_depth_radii > 0.0) {
+            return Err(invalid_config("cull_depth_radii", format!("{} must be > 0", self.cull_depth_radii)));
+        }
+        Ok(())
+    }
+}

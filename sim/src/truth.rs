@@ -1,0 +1,120 @@
+//! Ground truth for metrics (never given to the controller): a heightmap of the sand's top
+//! surface on a regular grid, the top-down occupancy mask, and grain accounting.
+
+/// A heightmap of the sand's top surface over the sandbox floor.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Heightmap {
+    /// Cell size, metres.
+    pub cell_m: f64,
+    /// World `x, y` of the lower-left corner of cell `(0, 0)`, metres.
+    pub origin_m: [f64; 2],
+    /// Cells along `x`.
+    pub nx: usize,
+    /// Cells along `y`.
+    pub ny: usize,
+    /// Top of the sand in each cell, metres above the floor (0: bare floor); row-major, `y` rows.
+    pub height_m: Vec<f64>,
+}
+
+impl Heightmap {
+    /// Builds the heightmap of grains of radius `radius_m` over a `size_m` floor centred on
+    /// the origin: each cell holds the highest sphere surface over its centre.
+    pub fn from_grains(centers_m: &[[f32; 3]], radius_m: f64, size_m: [f64; 2], cell_m: f64) -> Self {
+        let nx = (size_m[0] / cell_m).ceil().max(1.0) as usize;
+        let ny = (size_m[1] / cell_m).ceil().max(1.0) as usize;
+        let origin_m = [-size_m[0] / 2.0, -size_m[1] / 2.0];
+        let mut height_m = vec![0.0f64; nx * ny];
+        let r = radius_m;
+        for c in centers_m {
+            let (x, y, z) = (f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
+            let i0 = (((x - r - origin_m[0]) / cell_m).floor().max(0.0)) as usize;
+            let i1 = ((((x + r - origin_m[0]) / cell_m).floor()).max(0.0) as usize).min(nx - 1);
+            let j0 = (((y - r - origin_m[1]) / cell_m).floor().max(0.0)) as usize;
+            let j1 = ((((y + r - origin_m[1]) / cell_m).floor()).max(0.0) as usize).min(ny - 1);
+            for j in j0..=j1 {
+                let cy = origin_m[1] + (j as f64 + 0.5) * cell_m;
+                for i in i0..=i1 {
+                    let cx = origin_m[0] + (i as f64 + 0.5) * cell_m;
+                    let d2 = (cx - x).powi(2) + (cy - y).powi(2);
+                    if d2 <= r * r {
+                        let top = z + (r * r - d2).sqrt();
+                        let h = &mut height_m[j * nx + i];
+                        if top > *h {
+                            *h = top;
+                        }
+                    }
+                }
+            }
+        }
+        Heightmap {
+            cell_m,
+            origin_m,
+            nx,
+            ny,
+            height_m,
+        }
+    }
+
+    /// Height at world `(x, y)` (nearest cell), metres; 0 outside the grid.
+    pub fn at(&self, x_m: f64, y_m: f64) -> f64 {
+        let i = ((x_m - self.origin_m[0]) / self.cell_m).floor();
+        let j = ((y_m - self.origin_m[1]) / self.cell_m).floor();
+        if i < 0.0 || j < 0.0 || i >= self.nx as f64 || j >= self.ny as f64 {
+            return 0.0;
+        }
+        self.height_m[j as usize * self.nx + i as usize]
+    }
+
+    /// World `(x, y)` of cell `(i, j)`'s centre.
+    pub fn cell_center_m(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.origin_m[0] + (i as f64 + 0.5) * self.cell_m,
+            self.origin_m[1] + (j as f64 + 0.5) * self.cell_m,
+        ]
+    }
+
+    /// Mean height over the cells whose centres lie in the rectangle, metres.
+    pub fn mean_in(&self, x_m: [f64; 2], y_m: [f64; 2]) -> f64 {
+        let mut sum = 0.0;
+        let mut n = 0usize;
+        for j in 0..self.ny {
+            for i in 0..self.nx {
+                let [cx, cy] = self.cell_center_m(i, j);
+                if cx >= x_m[0] && cx <= x_m[1] && cy >= y_m[0] && cy <= y_m[1] {
+                    sum += self.height_m[j * self.nx + i];
+                    n += 1;
+                }
+            }
+        }
+        if n == 0 { 0.0 } else { sum / n as f64 }
+    }
+
+    /// Root-mean-square difference to another heightmap of the same grid, metres.
+    pub fn rms_difference_m(&self, other: &Heightmap) -> Option<f64> {
+        if self.nx != other.nx || self.ny != other.ny {
+            return None;
+        }
+        let n = self.height_m.len().max(1) as f64;
+        let s: f64 = self
+            .height_m
+            .iter()
+            .zip(&other.height_m)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum();
+        Some((s / n).sqrt())
+    }
+
+    /// The top-down occupancy mask: cells where the sand is higher than `min_height_m`.
+    pub fn occupancy(&self, min_height_m: f64) -> Vec<bool> {
+        self.height_m.iter().map(|h| *h > min_height_m).collect()
+    }
+}
+
+/// Grain accounting: every grain is in the box, or it is lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct GrainCount {
+    /// Grains in the world.
+    pub total: usize,
+    /// Grains outside the box interior or under the floor.
+    pub lost: usize,
+}

@@ -1,0 +1,813 @@
+//! The sand world: Rapier sets holding a rigid sandbox, cohesive grains and a kinematic tool,
+//! one `step`, and the activity window that makes whole experiments affordable.
+//!
+//! Activity window: the whole pile is one Rapier island, so sleeping never helps during a
+//! push. Instead, a grain is dynamic only while it lies within a margin of the tool (current
+//! and next pose), or while it still moves; a slow grain outside the window is switched to
+//! fixed, and a fast grain wakes its frozen neighbours so that slides propagate. When no grain
+//! is dynamic (the tool in free air, the sand at rest) no physics runs at all: the tool is
+//! moved kinematically.
+
+use crate::cohesion::{NeighbourGrid, bridge_force_n};
+use crate::error::{SimError, invalid};
+use crate::init;
+use crate::material::{GRAVITY_M_PER_S2, SandMaterial, SimConfig};
+use crate::tool::{ToolCommand, ToolLimits, ToolPose, ToolShape, ToolState};
+use crate::truth::{GrainCount, Heightmap};
+use crate::view::{GrainsView, SandboxView, SceneView};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+use sandservo_scenes::Scene;
+use std::path::Path;
+
+/// Counters of what the world did, for benchmarks and reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WorldStats {
+    /// Steps that ran the physics pipeline.
+    pub physics_steps: u64,
+    /// Steps where no grain was dynamic and only the tool moved.
+    pub kinematic_steps: u64,
+    /// Sum over physics steps of the dynamic grain count (divide by `physics_steps`).
+    pub dynamic_grain_steps: u64,
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Simulated time after the step, seconds.
+    pub time_s: f64,
+    /// Dynamic grains during the step.
+    pub dynamic_grains: usize,
+    /// Whether the physics pipeline ran.
+    pub physics: bool,
+}
+
+/// Everything mutable in a world, serialised bit-exactly by [`SandWorld::save_snapshot`].
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SnapshotData {
+    version: u32,
+    physics: PhysicsWorld,
+    grains: Vec<RigidBodyHandle>,
+    tool_body: RigidBodyHandle,
+    dynamic: Vec<bool>,
+    tool: ToolState,
+    time_s: f64,
+    stats: WorldStats,
+}
+
+const SNAPSHOT_VERSION: u32 = 1;
+
+/// A kinetic-sand world.
+pub struct SandWorld {
+    physics: PhysicsWorld,
+    material: SandMaterial,
+    config: SimConfig,
+    sandbox: SandboxView,
+    base_yaw_rad: f64,
+    grains: Vec<RigidBodyHandle>,
+    dynamic: Vec<bool>,
+    centers: Vec<[f32; 3]>,
+    speeds: Vec<f32>,
+    albedo: Vec<f32>,
+    tool_shape: ToolShape,
+    tool_limits: ToolLimits,
+    tool: ToolState,
+    tool_body: RigidBodyHandle,
+    time_s: f64,
+    grid: NeighbourGrid,
+    stats: WorldStats,
+}
+
+impl std::fmt::Debug for SandWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SandWorld")
+            .field("grains", &self.grains.len())
+            .field("time_s", &self.time_s)
+            .field("tool", &self.tool.position_m)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SandWorld {
+    /// Builds the scene's sandbox and initial sand with the default [`SimConfig`], lets the
+    /// sand settle, and parks the tool above the home pixel.
+    pub fn from_scene(scene: &Scene) -> Result<SandWorld, SimError> {
+        SandWorld::with_config(scene, SimConfig::default())
+    }
+
+    /// As [`SandWorld::from_scene`], with explicit solver and speed settings.
+    pub fn with_config(scene: &Scene, config: SimConfig) -> Result<SandWorld, SimError> {
+        let material = SandMaterial::from_spec(&scene.material)?;
+        let centers = init::grain_centers(
+            &scene.initial,
+            material.grain_radius_m,
+            scene.sandbox.inner_size_m,
+            scene.seed,
+        );
+        let tool_start = home_position_m(scene);
+        let mut world = SandWorld::from_parts(
+            material,
+            config,
+            sandbox_view(scene)?,
+            scene.robot.base_yaw_rad,
+            &centers,
+            scene.seed,
+            ToolShape::default(),
+            ToolLimits::default(),
+            tool_start,
+        )?;
+        let settle = world.config.settle_time_s;
+        world.settle(settle, settle)?;
+        Ok(world)
+    }
+
+    /// Builds a world from explicit grain centres (no settling). The tool starts at
+    /// `tool_start_m` (tool centre point, world metres) with yaw 0.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_parts(
+        material: SandMaterial,
+        config: SimConfig,
+        sandbox: SandboxView,
+        base_yaw_rad: f64,
+        centers_m: &[[f64; 3]],
+        seed: u64,
+        tool_shape: ToolShape,
+        tool_limits: ToolLimits,
+        tool_start_m: [f64; 3],
+    ) -> Result<SandWorld, SimError> {
+        material.validate()?;
+        config.validate()?;
+        tool_shape.validate()?;
+        if !base_yaw_rad.is_finite() {
+            return Err(invalid("robot.base_yaw_rad", "must be finite"));
+        }
+        let [lx, ly] = sandbox.inner_size_m.map(f64::from);
+        let r = material.grain_radius_m;
+        for (i, c) in centers_m.iter().enumerate() {
+            if c.iter().any(|v| !v.is_finite())
+                || c[0].abs() > lx / 2.0 - r * 0.99
+                || c[1].abs() > ly / 2.0 - r * 0.99
+                || c[2] < r * 0.99
+            {
+                return Err(invalid(
+                    "initial",
+                    format!("grain {i} at {c:?} does not fit in the {lx} x {ly} m box"),
+                ));
+            }
+        }
+        if tool_start_m.iter().any(|v| !v.is_finite()) {
+            return Err(invalid("tool start", "must be finite"));
+        }
+
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -GRAVITY_M_PER_S2 as f32);
+        let ip = &mut physics.integration_parameters;
+        ip.dt = config.dt_s as Real;
+        ip.num_solver_iterations = config.solver_iterations;
+        ip.length_unit = (2.0 * r * config.length_unit_diameters) as Real;
+        ip.contact_softness = SpringCoefficients::new(
+            config.contact_natural_frequency_hz as Real,
+            config.contact_damping_ratio as Real,
+        );
+        ip.static_contact_softness = SpringCoefficients::new(
+            2.0 * config.contact_natural_frequency_hz as Real,
+            config.contact_damping_ratio as Real,
+        );
+
+        // The sandbox: one fixed body, a thick floor under z = 0 and four walls around it.
+        let sb = sandbox;
+        let (hx, hy) = (sb.inner_size_m[0] / 2.0, sb.inner_size_m[1] / 2.0);
+        let (t, h) = (sb.wall_thickness_m, sb.wall_height_m);
+        let floor_t = 0.02f32;
+        let box_body = physics.insert_body(RigidBodyBuilder::fixed());
+        let mut add_box = |center: [f32; 3], half: [f32; 3]| {
+            let c = ColliderBuilder::cuboid(half[0], half[1], half[2])
+                .translation(Vector::new(center[0], center[1], center[2]))
+                .friction(material.friction as Real)
+                .restitution(0.0);
+            physics
+                .colliders
+                .insert_with_parent(c, box_body, &mut physics.bodies);
+        };
+        add_box([0.0, 0.0, -floor_t / 2.0], [hx + t, hy + t, floor_t / 2.0]);
+        add_box([hx + t / 2.0, 0.0, h / 2.0], [t / 2.0, hy + t, h / 2.0]);
+        add_box([-hx - t / 2.0, 0.0, h / 2.0], [t / 2.0, hy + t, h / 2.0]);
+        add_box([0.0, hy + t / 2.0, h / 2.0], [hx + t, t / 2.0, h / 2.0]);
+        add_box([0.0, -hy - t / 2.0, h / 2.0], [hx + t, t / 2.0, h / 2.0]);
+
+        // The grains: dynamic balls with locked rotations (rolling resistance).
+        let mut grains = Vec::with_capacity(centers_m.len());
+        for c in centers_m {
+            let body = RigidBodyBuilder::dynamic()
+                .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
+                .lock_rotations()
+                .can_sleep(false);
+            let collider = ColliderBuilder::ball(r as Real)
+                .density(material.grain_density_kg_per_m3 as Real)
+                .friction(material.friction as Real)
+                .restitution(0.0);
+            let (handle, _) = physics.insert(body, collider);
+            grains.push(handle);
+        }
+
+        // The tool: a kinematic body carrying the tip and handle boxes.
+        let tool = ToolState {
+            position_m: tool_start_m,
+            ..ToolState::default()
+        };
+        let tool_body = physics.insert_body(
+            RigidBodyBuilder::kinematic_position_based().pose(tool_pose_world(&tool)),
+        );
+        for (center, half, pitch, _) in tool_shape.local_boxes() {
+            let c = ColliderBuilder::cuboid(half[0] as Real, half[1] as Real, half[2] as Real)
+                .position(Pose::from_parts(
+                    Vector::new(center[0] as f32, center[1] as f32, center[2] as f32),
+                    Rotation::from_rotation_y(pitch as f32),
+                ))
+                .friction(0.5)
+                .restitution(0.0);
+            physics
+                .colliders
+                .insert_with_parent(c, tool_body, &mut physics.bodies);
+        }
+
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x616c_6265_646f);
+        let albedo = (0..centers_m.len())
+            .map(|_| rng.random_range(0.80f32..1.12))
+            .collect();
+        let n = centers_m.len();
+        Ok(SandWorld {
+            physics,
+            material,
+            config,
+            sandbox,
+            base_yaw_rad,
+            grains,
+            dynamic: vec![true; n],
+            centers: centers_m
+                .iter()
+                .map(|c| [c[0] as f32, c[1] as f32, c[2] as f32])
+                .collect(),
+            speeds: vec![0.0; n],
+            albedo,
+            tool_shape,
+            tool_limits,
+            tool,
+            tool_body,
+            time_s: 0.0,
+            grid: NeighbourGrid::default(),
+            stats: WorldStats::default(),
+        })
+    }
+
+    /// The material.
+    pub fn material(&self) -> &SandMaterial {
+        &self.material
+    }
+
+    /// The solver and speed settings.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Simulated time, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> WorldStats {
+        self.stats
+    }
+
+    /// Number of grains.
+    pub fn grain_count(&self) -> usize {
+        self.grains.len()
+    }
+
+    /// Number of grains currently dynamic.
+    pub fn dynamic_grains(&self) -> usize {
+        self.dynamic.iter().filter(|d| **d).count()
+    }
+
+    /// Grain centres, world metres (ground truth: metrics only).
+    pub fn grain_centers_m(&self) -> &[[f32; 3]] {
+        &self.centers
+    }
+
+    /// The tool geometry.
+    pub fn tool_shape(&self) -> &ToolShape {
+        &self.tool_shape
+    }
+
+    /// The tool's kinematic state in the world.
+    pub fn tool_state(&self) -> &ToolState {
+        &self.tool
+    }
+
+    /// The tool pose in the robot base frame, as the arm reports it.
+    pub fn tool_pose(&self) -> ToolPose {
+        self.tool.pose_in_base(self.base_yaw_rad)
+    }
+
+    /// Yaw of the robot base in the world, radians.
+    pub fn base_yaw_rad(&self) -> f64 {
+        self.base_yaw_rad
+    }
+
+    /// The sandbox.
+    pub fn sandbox(&self) -> SandboxView {
+        self.sandbox
+    }
+
+    /// Sets the velocity command (robot base frame), held until the next one. A non-finite
+    /// command stops the tool and is rejected.
+    pub fn set_command(&mut self, command: ToolCommand) -> Result<(), SimError> {
+        if let Err(e) = command.check_finite() {
+            self.stop_tool();
+            return Err(e);
+        }
+        self.tool.command = command;
+        self.tool.since_command_s = 0.0;
+        Ok(())
+    }
+
+    /// Zeroes the command and the tool's velocity.
+    pub fn stop_tool(&mut self) {
+        self.tool.command = ToolCommand::STOP;
+        self.tool.velocity_m_per_s = [0.0; 3];
+        self.tool.yaw_rate_rad_per_s = 0.0;
+    }
+
+    /// Teleports the tool (tool centre point, world metres; yaw in the world) and stops it.
+    /// For scene set-up and tests; the controller moves the tool with commands.
+    pub fn place_tool(&mut self, position_m: [f64; 3], yaw_rad: f64) -> Result<(), SimError> {
+        if position_m.iter().any(|v| !v.is_finite()) || !yaw_rad.is_finite() {
+            return Err(invalid("tool pose", "must be finite"));
+        }
+        self.tool.position_m = self.clamp_tool(position_m);
+        self.tool.yaw_rad = yaw_rad;
+        self.stop_tool();
+        let pose = tool_pose_world(&self.tool);
+        if let Some(b) = self.physics.bodies.get_mut(self.tool_body) {
+            b.set_position(pose, true);
+        }
+        Ok(())
+    }
+
+    /// The tool centre point may not go under the floor or through the walls (the arm's
+    /// workspace limits around the box).
+    fn clamp_tool(&self, p: [f64; 3]) -> [f64; 3] {
+        let t = self.tool_shape.tip_half_extents_m;
+        let reach = t[0].hypot(t[1]);
+        let hx = f64::from(self.sandbox.inner_size_m[0]) / 2.0 - reach;
+        let hy = f64::from(self.sandbox.inner_size_m[1]) / 2.0 - reach;
+        [p[0].clamp(-hx, hx), p[1].clamp(-hy, hy), p[2].clamp(0.0, 1.0)]
+    }
+
+    /// Advances the world by one step of `dt_s` with the held command.
+    pub fn step(&mut self) -> StepInfo {
+        let dt = self.config.dt_s;
+        let mut next = self
+            .tool
+            .advanced(&self.tool_limits, self.base_yaw_rad, dt);
+        let clamped = self.clamp_tool(next.position_m);
+        if clamped != next.position_m {
+            for a in 0..3 {
+                if clamped[a] != next.position_m[a] {
+                    next.velocity_m_per_s[a] = 0.0;
+                }
+            }
+            next.position_m = clamped;
+        }
+        self.update_activity(&next);
+        let dynamic = self.dynamic_grains();
+        let pose = tool_pose_world(&next);
+        let physics = dynamic > 0;
+        if physics {
+            self.apply_cohesion();
+            if let Some(b) = self.physics.bodies.get_mut(self.tool_body) {
+                b.set_next_kinematic_position(pose);
+            }
+            self.physics.step();
+            self.refresh_dynamic_state();
+            self.stats.physics_steps += 1;
+            self.stats.dynamic_grain_steps += dynamic as u64;
+        } else {
+            if let Some(b) = self.physics.bodies.get_mut(self.tool_body) {
+                b.set_position(pose, false);
+            }
+            self.stats.kinematic_steps += 1;
+        }
+        self.tool = next;
+        self.time_s += dt;
+        StepInfo {
+            time_s: self.time_s,
+            dynamic_grains: dynamic,
+            physics,
+        }
+    }
+
+    /// Steps for `duration_s` of simulated time with the held command.
+    pub fn step_for(&mut self, duration_s: f64) {
+        let n = (duration_s / self.config.dt_s).round().max(0.0) as u64;
+        for _ in 0..n {
+            self.step();
+        }
+    }
+
+    /// Whether no dynamic grain moves faster than the settle speed.
+    pub fn is_settled(&self) -> bool {
+        let v = self.config.settle_speed_m_per_s as f32;
+        self.speeds
+            .iter()
+            .zip(&self.dynamic)
+            .all(|(s, d)| !*d || *s < v)
+    }
+
+    /// Lets the sand come to rest with the tool stopped: every grain dynamic, at least
+    /// `min_s` and at most `max_s` simulated seconds, then (activity window on) freezes all.
+    /// Returns the simulated time spent.
+    pub fn settle(&mut self, min_s: f64, max_s: f64) -> Result<f64, SimError> {
+        if !(min_s.is_finite() && max_s.is_finite() && min_s >= 0.0 && max_s >= min_s) {
+            return Err(invalid("settle", format!("bad time bounds [{min_s}, {max_s}]")));
+        }
+        self.stop_tool();
+        for i in 0..self.grains.len() {
+            self.set_dynamic(i, true);
+        }
+        let start = self.time_s;
+        let saved = self.config.all_dynamic;
+        self.config.all_dynamic = true;
+        while self.time_s - start < max_s {
+            self.step();
+            if self.time_s - start >= min_s && self.is_settled() {
+                break;
+            }
+        }
+        self.config.all_dynamic = saved;
+        if !saved {
+            for i in 0..self.grains.len() {
+                self.set_dynamic(i, false);
+            }
+        }
+        Ok(self.time_s - start)
+    }
+
+    fn set_dynamic(&mut self, i: usize, on: bool) {
+        if self.dynamic[i] == on {
+            return;
+        }
+        if let Some(b) = self.physics.bodies.get_mut(self.grains[i]) {
+            if on {
+                b.set_body_type(RigidBodyType::Dynamic, true);
+            } else {
+                b.set_linvel(Vector::ZERO, false);
+                b.set_body_type(RigidBodyType::Fixed, false);
+            }
+        }
+        self.dynamic[i] = on;
+        self.speeds[i] = 0.0;
+    }
+
+    /// World AABB of the tool's boxes at `state`, grown by `margin`.
+    fn tool_aabb(&self, state: &ToolState, margin: f64) -> ([f64; 3], [f64; 3]) {
+        let mut lo = [f64::MAX; 3];
+        let mut hi = [f64::MIN; 3];
+        for b in state.boxes(&self.tool_shape) {
+            let q = b.rotation_xyzw;
+            let rot = Rotation::from_xyzw(q[0], q[1], q[2], q[3]);
+            let m = Mat3::from_quat(rot);
+            for a in 0..3 {
+                let row = m.row(a);
+                let ext = row.x.abs() * b.half_extents_m[0]
+                    + row.y.abs() * b.half_extents_m[1]
+                    + row.z.abs() * b.half_extents_m[2];
+                lo[a] = lo[a].min(f64::from(b.center_m[a] - ext) - margin);
+                hi[a] = hi[a].max(f64::from(b.center_m[a] + ext) + margin);
+            }
+        }
+        (lo, hi)
+    }
+
+    fn update_activity(&mut self, next: &ToolState) {
+        if self.config.all_dynamic {
+            for i in 0..self.grains.len() {
+                self.set_dynamic(i, true);
+            }
+            return;
+        }
+        let m = self.config.activity_margin_m;
+        let (a_lo, a_hi) = self.tool_aabb(&self.tool, m);
+        let (b_lo, b_hi) = self.tool_aabb(next, m);
+        let lo: [f64; 3] = std::array::from_fn(|a| a_lo[a].min(b_lo[a]));
+        let hi: [f64; 3] = std::array::from_fn(|a| a_hi[a].max(b_hi[a]));
+        let keep = 0.5 * m;
+        let inside = |p: &[f32; 3], grow: f64| {
+            (0..3).all(|a| f64::from(p[a]) >= lo[a] - grow && f64::from(p[a]) <= hi[a] + grow)
+        };
+        let freeze_v = self.config.freeze_speed_m_per_s as f32;
+        let wake_v = self.config.wake_speed_m_per_s as f32;
+        let mut wake_around = Vec::new();
+        for i in 0..self.grains.len() {
+            let p = self.centers[i];
+            if inside(&p, 0.0) {
+                self.set_dynamic(i, true);
+            } else if self.dynamic[i] {
+                if self.speeds[i] > wake_v {
+                    wake_around.push(i);
+                } else if self.speeds[i] < freeze_v && !inside(&p, keep) {
+                    self.set_dynamic(i, false);
+                }
+            }
+        }
+        if !wake_around.is_empty() {
+            let r = self.material.grain_radius_m as f32;
+            let reach2 = (2.0 * r + self.material.cohesion_gap_m() as f32 + 0.2 * r).powi(2);
+            self.grid.rebuild(&self.centers, 2.0 * r * 1.2);
+            let mut to_wake = Vec::new();
+            for &i in &wake_around {
+                let p = self.centers[i];
+                self.grid.for_each_near(&p, |j| {
+                    if !self.dynamic[j] && dist2(&p, &self.centers[j]) < reach2 {
+                        to_wake.push(j);
+                    }
+                });
+            }
+            for j in to_wake {
+                self.set_dynamic(j, true);
+            }
+        }
+    }
+
+    /// Resets the grains' forces and applies the liquid-bridge cohesion to dynamic grains.
+    fn apply_cohesion(&mut self) {
+        let f_c = self.material.cohesion_force_n() as f32;
+        let r = self.material.grain_radius_m as f32;
+        let gap = self.material.cohesion_gap_m() as f32;
+        let cell = 2.0 * r + gap;
+        let need_forces = f_c > 0.0;
+        if need_forces {
+            self.grid.rebuild(&self.centers, cell);
+        }
+        let reach2 = (2.0 * r + gap).powi(2);
+        for i in 0..self.grains.len() {
+            if !self.dynamic[i] {
+                continue;
+            }
+            let mut f = [0.0f32; 3];
+            if need_forces {
+                let p = self.centers[i];
+                let centers = &self.centers;
+                self.grid.for_each_near(&p, |j| {
+                    if j == i {
+                        return;
+                    }
+                    let q = centers[j];
+                    let d2 = dist2(&p, &q);
+                    if d2 >= reach2 || d2 <= 0.0 {
+                        return;
+                    }
+                    let d = d2.sqrt();
+                    let mag = bridge_force_n(d, r, gap, f_c);
+                    for a in 0..3 {
+                        f[a] += mag * (q[a] - p[a]) / d;
+                    }
+                });
+            }
+            if let Some(b) = self.physics.bodies.get_mut(self.grains[i]) {
+                b.reset_forces(false);
+                if need_forces {
+                    b.add_force(Vector::new(f[0], f[1], f[2]), false);
+                }
+            }
+        }
+    }
+
+    fn refresh_dynamic_state(&mut self) {
+        for i in 0..self.grains.len() {
+            if !self.dynamic[i] {
+                continue;
+            }
+            if let Some(b) = self.physics.bodies.get(self.grains[i]) {
+                let t = b.translation();
+                self.centers[i] = [t.x, t.y, t.z];
+                self.speeds[i] = b.linvel().length();
+            }
+        }
+    }
+
+    /// Cuts the sand like a blade: removes every grain whose centre lies in the rectangle
+    /// (world metres, any height). Returns how many were removed. Grain accounting counts only
+    /// the grains that remain.
+    pub fn cut_region(&mut self, x_m: [f64; 2], y_m: [f64; 2]) -> usize {
+        let mut keep = Vec::with_capacity(self.grains.len());
+        let mut removed = 0;
+        for i in 0..self.grains.len() {
+            let c = self.centers[i];
+            let (x, y) = (f64::from(c[0]), f64::from(c[1]));
+            if x >= x_m[0] && x <= x_m[1] && y >= y_m[0] && y <= y_m[1] {
+                self.physics.remove_body_with_colliders(self.grains[i], true);
+                removed += 1;
+            } else {
+                keep.push(i);
+            }
+        }
+        self.grains = keep.iter().map(|&i| self.grains[i]).collect();
+        self.dynamic = keep.iter().map(|&i| self.dynamic[i]).collect();
+        self.centers = keep.iter().map(|&i| self.centers[i]).collect();
+        self.speeds = keep.iter().map(|&i| self.speeds[i]).collect();
+        self.albedo = keep.iter().map(|&i| self.albedo[i]).collect();
+        removed
+    }
+
+    /// What the camera sees.
+    pub fn view(&self) -> SceneView<'_> {
+        SceneView {
+            grains: GrainsView {
+                centers_m: &self.centers,
+                radius_m: self.material.grain_radius_m as f32,
+                albedo: &self.albedo,
+            },
+            sandbox: self.sandbox,
+            tool: self.tool.boxes(&self.tool_shape),
+        }
+    }
+
+    /// Ground truth: the heightmap of the sand's top over the box floor.
+    pub fn heightmap(&self, cell_m: f64) -> Heightmap {
+        Heightmap::from_grains(
+            &self.centers,
+            self.material.grain_radius_m,
+            self.sandbox.inner_size_m.map(f64::from),
+            cell_m,
+        )
+    }
+
+    /// Ground truth: grains in the box, and grains lost (outside it or under the floor).
+    pub fn grains_accounting(&self) -> GrainCount {
+        let hx = self.sandbox.inner_size_m[0] / 2.0 + 1e-4;
+        let hy = self.sandbox.inner_size_m[1] / 2.0 + 1e-4;
+        let r = self.material.grain_radius_m as f32;
+        let lost = self
+            .centers
+            .iter()
+            .filter(|c| {
+                c.iter().any(|v| !v.is_finite())
+                    || c[0].abs() > hx
+                    || c[1].abs() > hy
+                    || c[2] < 0.5 * r
+                    || c[2] > 1.0
+            })
+            .count();
+        GrainCount {
+            total: self.centers.len(),
+            lost,
+        }
+    }
+
+    /// Writes the whole world state to `path` (binary, bit-exact).
+    pub fn save_snapshot(&self, path: &Path) -> Result<(), SimError> {
+        let bytes = self.snapshot_bytes()?;
+        std::fs::write(path, bytes).map_err(|e| SimError::Snapshot {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Restores the state written by [`SandWorld::save_snapshot`] into a world built from the
+    /// same scene.
+    pub fn load_snapshot(&mut self, path: &Path) -> Result<(), SimError> {
+        let bytes = std::fs::read(path).map_err(|e| SimError::Snapshot {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        self.restore_bytes(&bytes).map_err(|e| match e {
+            SimError::Snapshot { message, .. } => SimError::Snapshot {
+                path: path.to_path_buf(),
+                message,
+            },
+            other => other,
+        })
+    }
+
+    /// The whole world state as bytes.
+    pub fn snapshot_bytes(&self) -> Result<Vec<u8>, SimError> {
+        let data = SnapshotDataRef {
+            version: SNAPSHOT_VERSION,
+            physics: &self.physics,
+            grains: &self.grains,
+            tool_body: self.tool_body,
+            dynamic: &self.dynamic,
+            tool: self.tool,
+            time_s: self.time_s,
+            stats: self.stats,
+        };
+        postcard::to_stdvec(&data).map_err(|e| SimError::Snapshot {
+            path: "<memory>".into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Restores from [`SandWorld::snapshot_bytes`].
+    pub fn restore_bytes(&mut self, bytes: &[u8]) -> Result<(), SimError> {
+        let data: SnapshotData = postcard::from_bytes(bytes).map_err(|e| SimError::Snapshot {
+            path: "<memory>".into(),
+            message: format!("not a sandservo snapshot: {e}"),
+        })?;
+        if data.version != SNAPSHOT_VERSION {
+            return Err(SimError::SnapshotMismatch {
+                reason: format!("version {} (expected {SNAPSHOT_VERSION})", data.version),
+            });
+        }
+        if data.grains.len() != self.grains.len() || data.dynamic.len() != self.grains.len() {
+            return Err(SimError::SnapshotMismatch {
+                reason: format!(
+                    "{} grains in the snapshot, {} in this world",
+                    data.grains.len(),
+                    self.grains.len()
+                ),
+            });
+        }
+        let mut physics = data.physics;
+        // Workspace-only parts (pipeline buffers, CCD) are not serialised: fresh ones behave
+        // identically, which the snapshot test checks.
+        physics.integration_parameters = self.physics.integration_parameters;
+        self.physics = physics;
+        self.grains = data.grains;
+        self.tool_body = data.tool_body;
+        self.dynamic = data.dynamic;
+        self.tool = data.tool;
+        self.time_s = data.time_s;
+        self.stats = data.stats;
+        for i in 0..self.grains.len() {
+            if let Some(b) = self.physics.bodies.get(self.grains[i]) {
+                let t = b.translation();
+                self.centers[i] = [t.x, t.y, t.z];
+                self.speeds[i] = if self.dynamic[i] { b.linvel().length() } else { 0.0 };
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(serde::Serialize)]
+struct SnapshotDataRef<'a> {
+    version: u32,
+    physics: &'a PhysicsWorld,
+    grains: &'a [RigidBodyHandle],
+    tool_body: RigidBodyHandle,
+    dynamic: &'a [bool],
+    tool: ToolState,
+    time_s: f64,
+    stats: WorldStats,
+}
+
+#[inline]
+fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
+fn tool_pose_world(s: &ToolState) -> Pose {
+    Pose::from_parts(
+        Vector::new(
+            s.position_m[0] as f32,
+            s.position_m[1] as f32,
+            s.position_m[2] as f32,
+        ),
+        Rotation::from_rotation_z(s.yaw_rad as f32),
+    )
+}
+
+/// The scene's sandbox as the renderer and world see it.
+pub fn sandbox_view(scene: &Scene) -> Result<SandboxView, SimError> {
+    let sb = &scene.sandbox;
+    let v = SandboxView {
+        inner_size_m: [sb.inner_size_m[0] as f32, sb.inner_size_m[1] as f32],
+        wall_height_m: sb.wall_height_m as f32,
+        wall_thickness_m: sb.wall_thickness_m as f32,
+    };
+    if v.inner_size_m.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(invalid("sandbox.inner_size_m", "must be > 0"));
+    }
+    Ok(v)
+}
+
+/// The tool centre point above the scene's home pixel at travel height (pinhole model of the
+/// scene's camera, looking straight down).
+pub fn home_position_m(scene: &Scene) -> [f64; 3] {
+    let cam = &scene.camera;
+    let z = scene.robot.travel_height_m;
+    let depth = cam.height_m - z;
+    let du = (scene.robot.home_px[0] - cam.cx_px) / cam.fx_px * depth;
+    let dv = (scene.robot.home_px[1] - cam.cy_px) / cam.fy_px * depth;
+    // Image u along camera x, v along camera -y (world), rotated by the camera yaw.
+    let (c, s) = (cam.yaw_rad.cos(), cam.yaw_rad.sin());
+    let (ex, ey) = (du, -dv);
+    [
+        cam.center_m[0] + c * ex - s * ey,
+        cam.center_m[1] + s * ex + c * ey,
+        z,
+    ]
+}

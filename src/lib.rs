@@ -1,0 +1,10 @@
+//! The `sandservo` facade: the workspace's crates under one roof, for the CLI, the
+//! integration tests in `tests/` and the benchmarks in `benches/`.
+//!
+//! - [`scenes`]: experiments as data.
+//! - [`sim`]: the kinetic-sand simulator and the top-down camera.
+//! - [`controller`]: the paper's controller.
+
+pub use sandservo_controller as controller;
+pub use sandservo_scenes as scenes;
+pub use sandservo_sim as sim;

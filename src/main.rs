@@ -1,0 +1,33 @@
+//! `sandservo`: run shaping experiments, look at scenes, inspect vision, benchmark.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// Vision-based shaping of kinetic sand (Cherubini et al.): simulator, controller, experiments.
+#[derive(Debug, Parser)]
+#[command(name = "sandservo", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// List the built-in scenes.
+    Scenes(cli::scenes::Args),
+    /// Render a scene's settled initial state (or its desired image) to PNG.
+    Render(cli::render::Args),
+    /// Run the vision pipeline on an image (and a desired image) and print JSON.
+    Vision(cli::vision::Args),
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Scenes(args) => cli::scenes::run(&args),
+        Command::Render(args) => cli::render::run(&args),
+        Command::Vision(args) => cli::vision::run(&args),
+    }
+}
