@@ -69,28 +69,46 @@ pub(crate) fn to_grey(what: &'static str, img: &RgbImage) -> Result<GrayImage> {
     to_gray_image(&grey)
 }
 
-/// An elliptic structuring element of side `side_px` (odd-ised), or `None` for 0.
-pub(crate) fn ellipse(side_px: u32) -> Result<Option<Mat>> {
+/// Shape of a structuring element.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Kernel {
+    /// OpenCV `MORPH_ELLIPSE`: round, cost grows with its area.
+    Ellipse,
+    /// OpenCV `MORPH_RECT`: square, separable and fast for large sides.
+    Rect,
+}
+
+/// A structuring element of side `side_px` (odd-ised), or `None` for 0.
+pub(crate) fn kernel(shape: Kernel, side_px: u32) -> Result<Option<Mat>> {
     if side_px == 0 {
         return Ok(None);
     }
     let side = i32::try_from(side_px | 1).unwrap_or(i32::MAX);
+    let shape = match shape {
+        Kernel::Ellipse => imgproc::MORPH_ELLIPSE,
+        Kernel::Rect => imgproc::MORPH_RECT,
+    };
     Ok(Some(imgproc::get_structuring_element_def(
-        imgproc::MORPH_ELLIPSE,
+        shape,
         core::Size::new(side, side),
     )?))
 }
 
-/// Morphological `op` (`MORPH_OPEN`, `MORPH_CLOSE`, ...) of `src` with an elliptic kernel, or a
-/// copy when the kernel side is 0.
-pub(crate) fn morph(src: &(impl MatTraitConst + core::ToInputArray), op: i32, side_px: u32) -> Result<Mat> {
+/// Morphological `op` (`MORPH_OPEN`, `MORPH_CLOSE`, ...) of `src`, or a copy when the kernel
+/// side is 0. The image border is replicated, so shapes touching it are not eroded from outside.
+pub(crate) fn morph(
+    src: &(impl MatTraitConst + core::ToInputArray),
+    op: i32,
+    shape: Kernel,
+    side_px: u32,
+) -> Result<Mat> {
     let mut dst = Mat::default();
-    match ellipse(side_px)? {
-        Some(kernel) => imgproc::morphology_ex(
+    match kernel(shape, side_px)? {
+        Some(k) => imgproc::morphology_ex(
             src,
             &mut dst,
             op,
-            &kernel,
+            &k,
             core::Point::new(-1, -1),
             1,
             core::BORDER_REPLICATE,
@@ -113,37 +131,68 @@ pub(crate) struct Blob {
 }
 
 /// The largest 8-connected blob of non-zero pixels of `mask`, if any.
-pub(crate) fn largest_blob(mask: &(impl MatTraitConst + core::ToInputArray)) -> Result<Option<Blob>> {
+///
+/// The blobs are found by their outer contours (`findContours`, `RETR_EXTERNAL`) and the largest
+/// is the one whose contour encloses the most area (ties: the longer contour). Its pixel area and
+/// centroid are then counted exactly by `connectedComponentsWithStats` on its bounding box only:
+/// labelling the whole image costs ~2 ms, the contours ~0.15 ms.
+pub(crate) fn largest_blob(
+    mask: &(impl MatTraitConst + core::ToInputArray),
+) -> Result<Option<Blob>> {
+    let mut contours: core::Vector<core::Vector<core::Point>> = core::Vector::new();
+    imgproc::find_contours(
+        mask,
+        &mut contours,
+        imgproc::RETR_EXTERNAL,
+        imgproc::CHAIN_APPROX_SIMPLE,
+        core::Point::new(0, 0),
+    )?;
+    let mut best: Option<(f64, usize, core::Rect)> = None;
+    for c in contours.iter() {
+        let area = imgproc::contour_area_def(&c)?;
+        let better = best.is_none_or(|(a, n, _)| {
+            area.total_cmp(&a).then(c.len().cmp(&n)) == std::cmp::Ordering::Greater
+        });
+        if better {
+            best = Some((area, c.len(), imgproc::bounding_rect(&c)?));
+        }
+    }
+    let Some((_, _, bbox)) = best else {
+        return Ok(None);
+    };
+    // The blob lies wholly inside its bounding box; parts of other blobs that reach into the
+    // box are smaller than it, so the box's largest component is the blob.
+    let crop = Mat::roi(mask, bbox)?;
     let mut labels = Mat::default();
     let mut stats = Mat::default();
     let mut centroids = Mat::default();
     let n = imgproc::connected_components_with_stats(
-        mask,
+        &crop,
         &mut labels,
         &mut stats,
         &mut centroids,
         8,
         core::CV_32S,
     )?;
-    let mut best: Option<Blob> = None;
+    let mut found: Option<Blob> = None;
     // Label 0 is the background.
     for label in 1..n {
         let stat = |col: i32| stats.at_2d::<i32>(label, col).copied();
         let area = stat(imgproc::CC_STAT_AREA)?;
-        if best.is_some_and(|b| b.area_px >= area) {
+        if found.is_some_and(|b| b.area_px >= area) {
             continue;
         }
-        best = Some(Blob {
-            u_px: stat(imgproc::CC_STAT_LEFT)?,
-            v_px: stat(imgproc::CC_STAT_TOP)?,
+        found = Some(Blob {
+            u_px: bbox.x + stat(imgproc::CC_STAT_LEFT)?,
+            v_px: bbox.y + stat(imgproc::CC_STAT_TOP)?,
             width_px: stat(imgproc::CC_STAT_WIDTH)?,
             height_px: stat(imgproc::CC_STAT_HEIGHT)?,
             area_px: area,
             centroid_px: [
-                *centroids.at_2d::<f64>(label, 0)?,
-                *centroids.at_2d::<f64>(label, 1)?,
+                f64::from(bbox.x) + *centroids.at_2d::<f64>(label, 0)?,
+                f64::from(bbox.y) + *centroids.at_2d::<f64>(label, 1)?,
             ],
         });
     }
-    Ok(best)
+    Ok(found)
 }

@@ -22,9 +22,7 @@ pub enum ControllerError {
         height_px: u32,
     },
     /// Two images that must be aligned have different sizes.
-    #[error(
-        "{what}: image sizes differ: {current_px:?} vs {desired_px:?} (width x height, px)"
-    )]
+    #[error("{what}: image sizes differ: {current_px:?} vs {desired_px:?} (width x height, px)")]
     SizeMismatch {
         /// Which operation.
         what: &'static str,
@@ -66,7 +64,9 @@ pub enum ControllerError {
         roi_px: [u32; 4],
     },
     /// A ROI that does not lie inside the image.
-    #[error("ROI {roi_px:?} (u, v, w, h px) is empty or outside the {width_px} x {height_px} image")]
+    #[error(
+        "ROI {roi_px:?} (u, v, w, h px) is empty or outside the {width_px} x {height_px} image"
+    )]
     RoiOutsideImage {
         /// The ROI `[u, v, w, h]`, px.
         roi_px: [u32; 4],
@@ -106,6 +106,30 @@ pub enum ControllerError {
     /// An OpenCV call failed.
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// The plant (simulator, arm, camera) failed; the arm is stopped.
+    #[error("plant: {0}")]
+    Plant(#[from] crate::plant::PlantError),
+    /// Visual servoing of an action failed (tool lost, camera stopped, leg timed out); the arm
+    /// is stopped.
+    #[error("servo: {0}")]
+    Servo(#[from] crate::servo::ServoError),
+    /// The learned push strategy was chosen but no network is loaded.
+    #[error(
+        "push strategy `learned` needs a trained network, and none is loaded \
+         (choose `max` or `average`, or load a model)"
+    )]
+    NoPushModel,
+    /// The learned push model failed or predicted a non-finite push.
+    #[error("push model: {0}")]
+    PushModel(String),
+    /// Reading the operator's keys or writing the run's output failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file or stream.
+        path: String,
+        /// What failed.
+        message: String,
+    },
 }
 
 /// The crate's result type.

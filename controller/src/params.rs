@@ -12,6 +12,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ControllerError;
+use crate::policy::Orientation;
+use crate::servo::Mounting;
 
 /// The controller's configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -31,6 +33,10 @@ pub struct Params {
     pub error: ErrorParams,
     /// Termination rules on `e_k` (Sect. 8.1 and 8.3).
     pub termination: TerminationParams,
+    /// Visual servoing: speeds, waypoint heights, thresholds and timeouts (Sect. 7.3).
+    pub servo: ServoParams,
+    /// The action policies: ROI redraws, tie-breaks, tool orientation (Sect. 6.4, 8.4).
+    pub policy: PolicyParams,
 }
 
 impl Params {
@@ -71,7 +77,24 @@ impl Params {
                 return bad(name, format!("must be finite and > 0, got {value}"));
             }
         }
+        self.termination.validate()?;
+        self.servo.validate()?;
+        self.policy.validate()?;
         Ok(())
+    }
+}
+
+/// `Err(InvalidParam)` unless `value` is finite and `> 0` (or `>= 0` when `zero_ok`).
+fn check_positive(name: &'static str, value: f64, zero_ok: bool) -> Result<(), ControllerError> {
+    let ok = value.is_finite() && (value > 0.0 || (zero_ok && value == 0.0));
+    if ok {
+        Ok(())
+    } else {
+        let want = if zero_ok { ">= 0" } else { "> 0" };
+        Err(ControllerError::InvalidParam {
+            name,
+            reason: format!("must be finite and {want}, got {value}"),
+        })
     }
 }
 
@@ -116,8 +139,9 @@ impl HsvRange {
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentationParams {
     /// Kinetic sand: low saturation, bright. On the real images sand has S median 6-8 and
-    /// V median 165-185 (std ~15), the floor S ~145, V ~52 (`shared/real/README.md`); the
-    /// bounds sit between the two with room for the shaded sand along the contour.
+    /// V median 165-185 (std ~15), the floor S ~145, V ~52 (`shared/real/README.md`). Their
+    /// joint histogram has an empty band at S 48-64; sand in the dim image corners and shaded
+    /// along the contour goes down to V ~80, hence S <= 55 and V >= 70.
     pub sand: HsvRange,
     /// The blue tool tip: H ~100, S ~255, V ~190 on the real images; the dark-blue floor
     /// (same hue, S ~145, V ~52) is kept out by the saturation and value bounds.
@@ -138,8 +162,8 @@ impl Default for SegmentationParams {
                 h_min: 0,
                 h_max: 180,
                 s_min: 0,
-                s_max: 75,
-                v_min: 105,
+                s_max: 55,
+                v_min: 70,
                 v_max: 255,
             },
             tool: HsvRange {
@@ -188,12 +212,12 @@ pub struct RoiParams {
     /// floor differ by ~120 grey levels on the real images, sand texture by less than ~50.
     /// The testbed's choice; the paper segments "the largest blob of gray pixels".
     pub diff_threshold: u8,
-    /// Side of the elliptic kernel that opens the changed-pixel mask (drops texture speckle), px.
+    /// Side of the square kernel that opens the changed-pixel mask (drops texture speckle), px.
     pub open_kernel_px: u32,
-    /// Side of the elliptic kernel that then closes it (merges the pieces of one pushed region), px.
+    /// Side of the square kernel that then closes it (merges the pieces of one pushed region), px.
     pub close_kernel_px: u32,
-    /// Pixels within this distance of the tool, in either image, never count as changed: the
-    /// tool parks at H in both, but a few pixels apart. px.
+    /// Pixels in the tool's bounding box, in either image, grown by this margin, never count as
+    /// changed: the tool parks at H in both, but a few pixels apart. px.
     pub tool_exclusion_px: u32,
     /// Smallest changed blob that defines a ROI, px; below it there is no ROI.
     pub min_area_px: u32,
@@ -235,6 +259,23 @@ pub struct PushParams {
     pub tool_motion_threshold_px: f64,
     /// `τ_x`: a triplet needs the contour to change by more than this, 3 px (eq. 11).
     pub contour_change_threshold_px: f64,
+    /// How the samples of two contours are paired before `d`, interpolation and the push
+    /// strategies.
+    pub matching: ContourMatching,
+}
+
+/// How the samples of two contours are paired.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ContourMatching {
+    /// Reorder one contour to minimise the sum of matched distances (the paper's text,
+    /// Sect. 5.4.1 step 6), solved exactly (Hungarian method). The default.
+    #[default]
+    Assignment,
+    /// Pair the samples by rank in `v` (both contours sorted by `v`). On the human triplets this
+    /// pairing, not the minimum-sum one, reproduces the paper's `μ(d) = 42 px, σ = 10 px`
+    /// (~41 px; the minimum-sum matching gives ~27 px): see `tests/human_triplets_statistics.rs`.
+    ByV,
 }
 
 impl Default for PushParams {
@@ -244,6 +285,7 @@ impl Default for PushParams {
             mean_height_px: 100.0,
             tool_motion_threshold_px: 5.0,
             contour_change_threshold_px: 3.0,
+            matching: ContourMatching::Assignment,
         }
     }
 }
@@ -339,6 +381,203 @@ impl Default for TerminationParams {
         Self {
             relaxed_max_increase: 0.005,
         }
+    }
+}
+
+impl TerminationParams {
+    fn validate(&self) -> Result<(), ControllerError> {
+        check_positive(
+            "termination.relaxed_max_increase",
+            self.relaxed_max_increase,
+            true,
+        )
+    }
+}
+
+/// Image-based visual servoing of the tool (Sect. 7.3): the constant speeds of eqs. 17-18 and
+/// of the Discussion's yaw law, the waypoint heights and pixels, and when a leg is done or has
+/// failed. The paper gives no number here; the defaults are the testbed's, and
+/// `Shaper::from_scene` replaces the robot's (speeds, heights, home pixel, mounting) with the
+/// scene's `robot` and `camera` sections.
+///
+/// A leg is reached when the last detected tool centroid is within `reach_threshold_px` of its
+/// pixel: keep it above half the distance the tool's image moves between two camera frames
+/// (`v̄_xy / 30 Hz` times the pixels per metre, ~1 px at 0.04 m/s and ~1,500 px/m), or the
+/// tool hops over the target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoParams {
+    /// `v̄_xy`, the constant norm of the translational velocity of eq. 17, m/s.
+    pub speed_xy_m_per_s: f64,
+    /// `v̄_z`, the constant vertical speed of eq. 18, m/s.
+    pub speed_z_m_per_s: f64,
+    /// `ω̄_z`, the constant yaw rate of the Discussion's `ω_z = ω̄_z sign(θ* - θ)`, rad/s.
+    pub yaw_rate_rad_per_s: f64,
+    /// A pixel waypoint is reached within this distance of the tool centroid, px.
+    pub reach_threshold_px: f64,
+    /// A height waypoint is reached within this distance of `z*`, m.
+    pub height_threshold_m: f64,
+    /// A yaw target is reached within this angle of `θ*`, rad.
+    pub yaw_threshold_rad: f64,
+    /// A leg that has not reached its waypoint after this long fails, s (plant clock).
+    pub leg_timeout_s: f64,
+    /// The tool not detected for this long stops the arm and fails the action, s. While it is
+    /// lost for less, the arm is held still (zero velocity).
+    pub tool_lost_timeout_s: f64,
+    /// No new camera frame for this long stops the arm and fails the action, s.
+    pub camera_timeout_s: f64,
+    /// Home pixel `H` (Fig. 8): where every `I_k` is taken, far from the sand, px.
+    pub home_px: [f64; 2],
+    /// Tool height at `H`, m above the floor (the scene's `travel_height_m`; the paper's tool
+    /// rests at pushing height at `H`).
+    pub home_height_m: f64,
+    /// Height of the lifts: `U` after a push, and the tap's rise and travel above `T`, m.
+    pub travel_height_m: f64,
+    /// Tool height on the pushing legs `B -> S -> E`, m.
+    pub push_height_m: f64,
+    /// Fixed bottom `z*` of a tap (Sect. 7.2), m.
+    pub tap_height_m: f64,
+    /// Distance from `S` to the approach waypoint `B`, on `S`'s row, on the side away from the
+    /// sand, px (at least half the tool's image plus a margin: the 30 x 40 px tool).
+    pub approach_distance_px: f64,
+    /// Also servo `x, y` to the leg's pixel while lowering (at `B` before a push, onto `T`):
+    /// the tool's image at travel height is magnified by perspective, so the pixel reached up
+    /// there is off by up to ~20% of its distance to the principal point once the tool is down.
+    /// `false`: only `z`, as the paper's lifts.
+    pub servo_xy_while_lowering: bool,
+    /// Image directions of the robot base axes (the sign convention of eq. 17).
+    pub mounting: Mounting,
+    /// Base yaw of the tool when it is aligned with base `+x`, rad: `θ*` in the base frame is
+    /// the push heading (through the mounting) plus this.
+    pub yaw_offset_rad: f64,
+    /// The tool looks the same after a half turn (the paper's poker): yaw errors wrap to
+    /// `(-π/2, π/2]`.
+    pub half_turn_symmetric_tool: bool,
+}
+
+impl Default for ServoParams {
+    fn default() -> Self {
+        Self {
+            speed_xy_m_per_s: 0.04,
+            speed_z_m_per_s: 0.04,
+            yaw_rate_rad_per_s: 0.5,
+            reach_threshold_px: 3.0,
+            height_threshold_m: 0.001,
+            yaw_threshold_rad: 0.05,
+            leg_timeout_s: 20.0,
+            tool_lost_timeout_s: 0.5,
+            camera_timeout_s: 0.5,
+            home_px: [493.0, 280.0],
+            home_height_m: 0.07,
+            travel_height_m: 0.07,
+            push_height_m: 0.002,
+            tap_height_m: 0.008,
+            approach_distance_px: 40.0,
+            servo_xy_while_lowering: true,
+            mounting: Mounting::paper(),
+            yaw_offset_rad: 0.0,
+            half_turn_symmetric_tool: true,
+        }
+    }
+}
+
+impl ServoParams {
+    /// Takes the robot's numbers from a scene: speeds, heights and home pixel from `robot`,
+    /// and the mounting from the base and camera yaws ([`Mounting::from_yaws`]).
+    pub fn apply_scene(
+        &mut self,
+        robot: &sandservo_scenes::RobotSpec,
+        camera: &sandservo_scenes::CameraSpec,
+    ) {
+        self.speed_xy_m_per_s = robot.speed_xy_m_per_s;
+        self.speed_z_m_per_s = robot.speed_z_m_per_s;
+        self.yaw_rate_rad_per_s = robot.yaw_rate_rad_per_s;
+        self.home_px = robot.home_px;
+        self.home_height_m = robot.travel_height_m;
+        self.travel_height_m = robot.travel_height_m;
+        self.push_height_m = robot.push_height_m;
+        self.tap_height_m = robot.tap_height_m;
+        self.mounting = Mounting::from_yaws(robot.base_yaw_rad, camera.yaw_rad);
+    }
+
+    fn validate(&self) -> Result<(), ControllerError> {
+        for (name, value) in [
+            ("servo.speed_xy_m_per_s", self.speed_xy_m_per_s),
+            ("servo.speed_z_m_per_s", self.speed_z_m_per_s),
+            ("servo.yaw_rate_rad_per_s", self.yaw_rate_rad_per_s),
+            ("servo.reach_threshold_px", self.reach_threshold_px),
+            ("servo.height_threshold_m", self.height_threshold_m),
+            ("servo.yaw_threshold_rad", self.yaw_threshold_rad),
+            ("servo.leg_timeout_s", self.leg_timeout_s),
+            ("servo.tool_lost_timeout_s", self.tool_lost_timeout_s),
+            ("servo.camera_timeout_s", self.camera_timeout_s),
+        ] {
+            check_positive(name, value, false)?;
+        }
+        for (name, value) in [
+            ("servo.home_height_m", self.home_height_m),
+            ("servo.travel_height_m", self.travel_height_m),
+            ("servo.push_height_m", self.push_height_m),
+            ("servo.tap_height_m", self.tap_height_m),
+            ("servo.approach_distance_px", self.approach_distance_px),
+        ] {
+            check_positive(name, value, true)?;
+        }
+        if !(self.home_px.iter().all(|c| c.is_finite()) && self.yaw_offset_rad.is_finite()) {
+            return Err(ControllerError::InvalidParam {
+                name: "servo.home_px",
+                reason: format!(
+                    "home pixel and yaw offset must be finite, got {:?} and {}",
+                    self.home_px, self.yaw_offset_rad
+                ),
+            });
+        }
+        self.mounting.validate()
+    }
+}
+
+/// The action policies (Sect. 6.3-6.4 and the Discussion, Sect. 8.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyParams {
+    /// How many random clipped ROIs to try before a push is given up, when a draw has no
+    /// sand/floor boundary in both images or gives a push shorter than `min_push_length_px`
+    /// (Sect. 5.4.2 step 3 is one draw; retrying is the testbed's).
+    pub roi_draws: u32,
+    /// Matched pairs whose distance is within this of the largest tie for the maximum strategy
+    /// (eq. 14: "if it has multiple maxima, we randomly choose one"), px. 0: exact ties.
+    pub max_tie_tolerance_px: f64,
+    /// A push shorter than this does nothing useful and is not made, px.
+    pub min_push_length_px: f64,
+    /// Tool orientation of pushes (the Discussion, Sect. 8.4); none in the paper's experiments.
+    pub orientation: Orientation,
+}
+
+impl Default for PolicyParams {
+    fn default() -> Self {
+        Self {
+            roi_draws: 10,
+            max_tie_tolerance_px: 0.0,
+            min_push_length_px: 1.0,
+            orientation: Orientation::None,
+        }
+    }
+}
+
+impl PolicyParams {
+    fn validate(&self) -> Result<(), ControllerError> {
+        if self.roi_draws == 0 {
+            return Err(ControllerError::InvalidParam {
+                name: "policy.roi_draws",
+                reason: "must be at least 1".into(),
+            });
+        }
+        check_positive(
+            "policy.max_tie_tolerance_px",
+            self.max_tie_tolerance_px,
+            true,
+        )?;
+        check_positive("policy.min_push_length_px", self.min_push_length_px, true)
     }
 }
 

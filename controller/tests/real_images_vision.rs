@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
+use rand::SeedableRng;
 use sandservo_controller::Params;
 use sandservo_controller::vision::{Roi, Vision, Workspace};
 use sandservo_scenes::real_data;
@@ -54,7 +55,9 @@ fn load(dir: &Path) -> Vec<(String, RgbImage, Annotation)> {
 
 #[test]
 fn tool_centroid_sand_fraction_and_contour_match_annotations() {
-    let Some(dir) = real_data::dir_or_skip("tool_centroid_sand_fraction_and_contour") else {
+    let Some(dir) =
+        real_data::dir_or_skip("tool_centroid_sand_fraction_and_contour_match_annotations")
+    else {
         return;
     };
     let vision = Vision::new(Params::default(), Workspace::whole_image()).expect("defaults");
@@ -110,14 +113,97 @@ fn tool_centroid_sand_fraction_and_contour_match_annotations() {
                     darkest = darkest.min(g);
                 }
             }
-            assert!(mask_changes, "{name}: sample {p:?} is not on the mask boundary");
+            assert!(
+                mask_changes,
+                "{name}: sample {p:?} is not on the mask boundary"
+            );
             assert!(
                 brightest >= darkest.saturating_add(40),
                 "{name}: no edge in the image at sample {p:?} (grey {darkest}..{brightest})"
             );
             // Not on the image border.
-            assert!(u > 0 && v > 0 && u < w as i64 - 1 && v < h as i64 - 1, "{name}: {p:?}");
+            assert!(
+                u > 0 && v > 0 && u < w as i64 - 1 && v < h as i64 - 1,
+                "{name}: {p:?}"
+            );
         }
         eprintln!("{name}: contour {:?}", contour.points_px);
     }
+}
+
+#[test]
+fn local_push_and_tap_features_between_real_images() {
+    let Some(dir) = real_data::dir_or_skip("local_push_and_tap_features_between_real_images")
+    else {
+        return;
+    };
+    let vision = Vision::new(Params::default(), Workspace::whole_image()).expect("defaults");
+    let images: BTreeMap<String, RgbImage> = load(&dir)
+        .into_iter()
+        .map(|(name, img, _)| (name, img))
+        .collect();
+    let frame = |name: &str| {
+        vision
+            .frame(images.get(name).unwrap_or_else(|| panic!("{name} missing")))
+            .expect("frame")
+    };
+    for (current, desired) in [
+        ("ref.png", "ref_C.png"),
+        ("ref.png", "refD2.png"),
+        ("ref_tap2.png", "ref_exp2.png"),
+    ] {
+        let (fc, fd) = (frame(current), frame(desired));
+        let e = vision.image_error(&fc, &fd).expect("same size");
+        assert!(e > 0.3 && e < 1.0, "{current} -> {desired}: e = {e}");
+        let roi = vision
+            .identify_roi(&fc, &fd)
+            .expect("same size")
+            .unwrap_or_else(|| panic!("{current} -> {desired}: no ROI"));
+        for seed in 0..5 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let pf = vision
+                .push_features(&fc, &fd, &mut rng)
+                .unwrap_or_else(|e| panic!("{current} -> {desired}, seed {seed}: {e}"))
+                .expect("a ROI");
+            assert_eq!(pf.roi, roi);
+            let c = pf.clipped_roi;
+            assert!(c.height_px <= 100 && c.width_px == roi.width_px);
+            for (contour, f) in [(&pf.current, &fc), (&pf.near.desired_matched_px, &fd)] {
+                for p in &contour.points_px {
+                    assert!(
+                        c.contains(p[0] as u32, p[1] as u32),
+                        "{p:?} outside the clipped ROI {c:?}"
+                    );
+                    assert!(
+                        on_mask_boundary(f.sand_mask(), *p),
+                        "{p:?} not on the boundary"
+                    );
+                }
+            }
+            let d =
+                sandservo_controller::vision::mean_pair_distance_px(&pf.current, &pf.near.near_px)
+                    .expect("same N");
+            assert!(d <= 42.0 + 1e-9);
+            eprintln!(
+                "{current} -> {desired} seed {seed}: e = {e:.3}, roi {:?}, clipped {:?}, d = {:.1} px",
+                roi.to_array(),
+                c.to_array(),
+                pf.near.distance_px
+            );
+        }
+        let t = vision
+            .tap_target(&fc, &fd, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
+            .expect("same size");
+        assert!(t.at_px[0] < 640.0 && t.at_px[1] < 480.0);
+    }
+}
+
+fn on_mask_boundary(mask: &image::GrayImage, p: [f64; 2]) -> bool {
+    let (u, v) = (p[0] as i64, p[1] as i64);
+    let at = |x: i64, y: i64| {
+        (x >= 0 && y >= 0 && x < mask.width() as i64 && y < mask.height() as i64)
+            .then(|| mask.get_pixel(x as u32, y as u32).0[0])
+    };
+    let here = at(u, v);
+    (-2..=2i64).any(|dv| (-2..=2i64).any(|du| at(u + du, v + dv).is_some_and(|m| Some(m) != here)))
 }

@@ -141,7 +141,9 @@ pub struct MaterialSpec {
     pub friction: f64,
     /// Granular Bond number `Bo = F_c / (m g)`: cohesion force over grain weight.
     pub bond_number: f64,
-    /// Gap (as a fraction of the radius) at which a liquid bridge breaks.
+    /// Gap (as a fraction of the radius) at which a liquid bridge breaks. 0.6: kinetic sand's
+    /// silicone bridges stretch far; with 0.1 a freshly pushed (dilated) face collapsed back
+    /// ~2 cm into the tool's footprint, with 0.6 a 4 cm push moves the contour ~3.2 cm.
     pub cohesion_gap_ratio: f64,
     /// Whether cohesion is on at all (off only for ablations and tests).
     pub cohesion: bool,
@@ -154,7 +156,7 @@ impl Default for MaterialSpec {
             grain_density_kg_per_m3: 1600.0,
             friction: 0.3,
             bond_number: 2.0,
-            cohesion_gap_ratio: 0.1,
+            cohesion_gap_ratio: 0.6,
             cohesion: true,
         }
     }
@@ -437,12 +439,11 @@ impl Scene {
             file: origin.to_path_buf(),
             message: e.to_string(),
         })?;
-        if let Target::Image { path } = &mut scene.target {
-            if path.is_relative() {
-                if let Some(dir) = origin.parent() {
-                    *path = dir.join(&*path);
-                }
-            }
+        if let Target::Image { path } = &mut scene.target
+            && path.is_relative()
+            && let Some(dir) = origin.parent()
+        {
+            *path = dir.join(&*path);
         }
         scene.validate(origin)?;
         Ok(scene)

@@ -159,7 +159,7 @@ impl Scene {
         c.finite("camera.yaw_rad", cam.yaw_rad)?;
         c.finite("camera.center_m", cam.center_m[0])?;
         c.finite("camera.center_m", cam.center_m[1])?;
-        if !(cam.height_m > sb.wall_height_m) {
+        if cam.height_m.is_nan() || cam.height_m <= sb.wall_height_m {
             return Err(c.fail(
                 "camera.height_m",
                 format!(

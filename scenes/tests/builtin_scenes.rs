@@ -39,7 +39,8 @@ fn push_small_with(find: &str, replace: &str) -> String {
 #[test]
 fn negative_radius_is_rejected_naming_file_and_field() {
     let text = push_small_with("grain_radius_m = 0.004", "grain_radius_m = -0.004");
-    let err = Scene::from_toml_str(&text, Path::new("bad/radius.toml")).unwrap_err();
+    let err =
+        Scene::from_toml_str(&text, Path::new("bad/radius.toml")).expect_err("must be rejected");
     let msg = err.to_string();
     assert!(matches!(err, SceneError::Invalid { .. }), "{msg}");
     assert!(msg.contains("bad/radius.toml"), "{msg}");
@@ -50,7 +51,7 @@ fn negative_radius_is_rejected_naming_file_and_field() {
 fn bed_outside_the_box_is_rejected() {
     let text = push_small_with("x_m = [-0.12, -0.02]", "x_m = [-0.30, -0.02]");
     let msg = Scene::from_toml_str(&text, Path::new("wide.toml"))
-        .unwrap_err()
+        .expect_err("must be rejected")
         .to_string();
     assert!(msg.contains("initial.region.x_m"), "{msg}");
     assert!(msg.contains("outside the sandbox"), "{msg}");
@@ -58,26 +59,29 @@ fn bed_outside_the_box_is_rejected() {
 
 #[test]
 fn malformed_toml_names_the_file_and_key() {
-    let text = push_small_with("height_m = 0.016", "height_m = \"tall\"");
-    let err = Scene::from_toml_str(&text, Path::new("typo.toml")).unwrap_err();
+    let text = push_small_with("wall_height_m = 0.05", "wall_height_m = \"tall\"");
+    let err = Scene::from_toml_str(&text, Path::new("typo.toml")).expect_err("must be rejected");
     let msg = err.to_string();
     assert!(matches!(err, SceneError::Parse { .. }), "{msg}");
     assert!(msg.contains("typo.toml"), "{msg}");
-    assert!(msg.contains("height_m"), "{msg}");
+    assert!(msg.contains("wall_height_m"), "{msg}");
+    assert!(msg.contains("line 9"), "{msg}");
 }
 
 #[test]
 fn unknown_fields_are_rejected() {
     let text = push_small_with("seed = 7", "seed = 7\ncolour = \"red\"");
     let msg = Scene::from_toml_str(&text, Path::new("extra.toml"))
-        .unwrap_err()
+        .expect_err("must be rejected")
         .to_string();
     assert!(msg.contains("colour"), "{msg}");
 }
 
 #[test]
 fn unknown_scene_lists_the_builtins() {
-    let msg = Scene::load("no_such_scene").unwrap_err().to_string();
+    let msg = Scene::load("no_such_scene")
+        .expect_err("must be rejected")
+        .to_string();
     assert!(msg.contains("push_small"), "{msg}");
 }
 

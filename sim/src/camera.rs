@@ -61,11 +61,20 @@ pub struct Camera {
     world_to_cam: Matrix3<f64>,
 }
 
-fn check(field: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<(), CameraError> {
+fn check(
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    reason: &'static str,
+) -> Result<(), CameraError> {
     if ok && value.is_finite() {
         Ok(())
     } else {
-        Err(CameraError::InvalidSpec { field, value, reason })
+        Err(CameraError::InvalidSpec {
+            field,
+            value,
+            reason,
+        })
     }
 }
 
@@ -73,13 +82,28 @@ impl Camera {
     /// Builds the camera of a scene, validating every field.
     pub fn from_spec(spec: &CameraSpec) -> Result<Camera, CameraError> {
         let side_ok = |s: u32| s > 0 && s <= MAX_IMAGE_SIDE_PX;
-        check("width_px", f64::from(spec.width_px), side_ok(spec.width_px), "must be in 1..=8192")?;
-        check("height_px", f64::from(spec.height_px), side_ok(spec.height_px), "must be in 1..=8192")?;
+        check(
+            "width_px",
+            f64::from(spec.width_px),
+            side_ok(spec.width_px),
+            "must be in 1..=8192",
+        )?;
+        check(
+            "height_px",
+            f64::from(spec.height_px),
+            side_ok(spec.height_px),
+            "must be in 1..=8192",
+        )?;
         check("fx_px", spec.fx_px, spec.fx_px > 0.0, "must be > 0")?;
         check("fy_px", spec.fy_px, spec.fy_px > 0.0, "must be > 0")?;
         check("cx_px", spec.cx_px, true, "must be finite")?;
         check("cy_px", spec.cy_px, true, "must be finite")?;
-        check("height_m", spec.height_m, spec.height_m > 0.0, "must be > 0 (above the floor)")?;
+        check(
+            "height_m",
+            spec.height_m,
+            spec.height_m > 0.0,
+            "must be > 0 (above the floor)",
+        )?;
         check("center_m[0]", spec.center_m[0], true, "must be finite")?;
         check("center_m[1]", spec.center_m[1], true, "must be finite")?;
         check("yaw_rad", spec.yaw_rad, true, "must be finite")?;
@@ -155,7 +179,7 @@ impl Camera {
     /// project (to coordinates outside `0..width`).
     pub fn project(&self, p_world_m: [f64; 3]) -> Option<PixelDepth> {
         let [x, y, z] = self.world_to_camera(p_world_m);
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             return None;
         }
         Some(PixelDepth {

@@ -127,7 +127,11 @@ mod tests {
         let pts: Vec<[f32; 3]> = (0..200)
             .map(|i| {
                 let f = i as f32;
-                [(f * 0.37).sin() * 0.05, (f * 0.73).cos() * 0.05, (f * 0.11).sin() * 0.02]
+                [
+                    (f * 0.37).sin() * 0.05,
+                    (f * 0.73).cos() * 0.05,
+                    (f * 0.11).sin() * 0.02,
+                ]
             })
             .collect();
         let mut grid = NeighbourGrid::default();

@@ -14,13 +14,18 @@ pub enum SimError {
         reason: String,
     },
     /// A tool velocity command had a non-finite component; the tool was stopped.
-    #[error("rejected tool command {command:?}: component `{component}` is not finite; tool stopped")]
+    #[error(
+        "rejected tool command {command:?}: component `{component}` is not finite; tool stopped"
+    )]
     NonFiniteCommand {
         /// The command as received `[vx, vy, vz, wz]`.
         command: [f64; 4],
         /// Which component.
         component: &'static str,
     },
+    /// The renderer failed (no adapter, device lost, invalid view).
+    #[error("renderer: {0}")]
+    Render(#[from] crate::render::RenderError),
     /// A snapshot file could not be written or read.
     #[error("snapshot {}: {message}", path.display())]
     Snapshot {

@@ -28,7 +28,8 @@ pub fn surface_height_m(initial: &InitialSand, bumps: &[Bump], x: f64, y: f64) -
             piles,
             ..
         } => piles.iter().fold(*base_height_m, |h, p| {
-            let d2 = ((x - p.center_m[0]).powi(2) + (y - p.center_m[1]).powi(2)) / p.radius_m.powi(2);
+            let d2 =
+                ((x - p.center_m[0]).powi(2) + (y - p.center_m[1]).powi(2)) / p.radius_m.powi(2);
             // A smooth mound: a raised cosine (flat top, sloping flanks).
             let mound = if d2 < 1.0 {
                 p.height_m * 0.5 * (1.0 + (std::f64::consts::PI * d2.sqrt()).cos())
@@ -74,7 +75,10 @@ pub fn bumps(initial: &InitialSand, seed: u64) -> Vec<Bump> {
     let n = ((area / 0.002).ceil() as usize).clamp(4, 400);
     (0..n)
         .map(|_| Bump {
-            center_m: [rng.random_range(x_m[0]..x_m[1]), rng.random_range(y_m[0]..y_m[1])],
+            center_m: [
+                rng.random_range(x_m[0]..x_m[1]),
+                rng.random_range(y_m[0]..y_m[1]),
+            ],
             sigma_m: rng.random_range(0.01..0.025),
             amplitude: rng.random_range(-1.0..1.0),
         })

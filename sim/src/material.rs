@@ -67,7 +67,10 @@ impl SandMaterial {
             }
         };
         pos("material.grain_radius_m", self.grain_radius_m)?;
-        pos("material.grain_density_kg_per_m3", self.grain_density_kg_per_m3)?;
+        pos(
+            "material.grain_density_kg_per_m3",
+            self.grain_density_kg_per_m3,
+        )?;
         nonneg("material.friction", self.friction)?;
         nonneg("material.bond_number", self.bond_number)?;
         nonneg("material.cohesion_gap_ratio", self.cohesion_gap_ratio)?;
@@ -76,7 +79,10 @@ impl SandMaterial {
 
     /// Mass of one grain, kg.
     pub fn grain_mass_kg(&self) -> f64 {
-        4.0 / 3.0 * std::f64::consts::PI * self.grain_radius_m.powi(3) * self.grain_density_kg_per_m3
+        4.0 / 3.0
+            * std::f64::consts::PI
+            * self.grain_radius_m.powi(3)
+            * self.grain_density_kg_per_m3
     }
 
     /// Cohesive force between two touching grains, newtons (`Bo m g`; 0 when cohesion is off).
@@ -128,12 +134,12 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             dt_s: 1.0 / 120.0,
-            solver_iterations: 8,
+            solver_iterations: 4,
             contact_natural_frequency_hz: 180.0,
             contact_damping_ratio: 10.0,
             length_unit_diameters: 1.0,
             activity_margin_m: 0.03,
-            freeze_speed_m_per_s: 0.004,
+            freeze_speed_m_per_s: 0.002,
             wake_speed_m_per_s: 0.02,
             settle_speed_m_per_s: 0.005,
             all_dynamic: false,
@@ -154,12 +160,18 @@ impl SimConfig {
         };
         pos("sim.dt_s", self.dt_s)?;
         if self.dt_s > 0.02 {
-            return Err(invalid("sim.dt_s", format!("{} s is too coarse (max 0.02 s)", self.dt_s)));
+            return Err(invalid(
+                "sim.dt_s",
+                format!("{} s is too coarse (max 0.02 s)", self.dt_s),
+            ));
         }
         if self.solver_iterations == 0 {
             return Err(invalid("sim.solver_iterations", "must be >= 1"));
         }
-        pos("sim.contact_natural_frequency_hz", self.contact_natural_frequency_hz)?;
+        pos(
+            "sim.contact_natural_frequency_hz",
+            self.contact_natural_frequency_hz,
+        )?;
         pos("sim.contact_damping_ratio", self.contact_damping_ratio)?;
         pos("sim.length_unit_diameters", self.length_unit_diameters)?;
         pos("sim.activity_margin_m", self.activity_margin_m)?;

@@ -45,8 +45,16 @@ impl ToolShape {
         [
             ([0.0, 0.0, t[2]], t, 0.0, ToolPart::Tip),
             (
-                [t[0] * 0.5 + l * c, 0.0, top - self.handle_half_section_m[1] + l * s],
-                [l, self.handle_half_section_m[0], self.handle_half_section_m[1]],
+                [
+                    t[0] * 0.5 + l * c,
+                    0.0,
+                    top - self.handle_half_section_m[1] + l * s,
+                ],
+                [
+                    l,
+                    self.handle_half_section_m[0],
+                    self.handle_half_section_m[1],
+                ],
                 -self.handle_pitch_rad,
                 ToolPart::Handle,
             ),
@@ -57,7 +65,10 @@ impl ToolShape {
     pub fn validate(&self) -> Result<(), SimError> {
         for (i, v) in self.tip_half_extents_m.iter().enumerate() {
             if !(v.is_finite() && *v > 0.0) {
-                return Err(invalid(&format!("tool.tip_half_extents_m[{i}]"), "must be > 0"));
+                return Err(invalid(
+                    &format!("tool.tip_half_extents_m[{i}]"),
+                    "must be > 0",
+                ));
             }
         }
         if !(self.handle_length_m.is_finite() && self.handle_length_m > 0.0) {
@@ -91,7 +102,12 @@ impl ToolCommand {
 
     /// Rejects non-finite components, naming the first one.
     pub fn check_finite(&self) -> Result<(), SimError> {
-        let c = [self.vx_m_per_s, self.vy_m_per_s, self.vz_m_per_s, self.wz_rad_per_s];
+        let c = [
+            self.vx_m_per_s,
+            self.vy_m_per_s,
+            self.vz_m_per_s,
+            self.wz_rad_per_s,
+        ];
         let names = ["vx", "vy", "vz", "wz"];
         for (v, n) in c.iter().zip(names) {
             if !v.is_finite() {
@@ -182,9 +198,10 @@ impl ToolState {
         let vz = cmd
             .vz_m_per_s
             .clamp(-limits.max_speed_z_m_per_s, limits.max_speed_z_m_per_s);
-        let wz = cmd
-            .wz_rad_per_s
-            .clamp(-limits.max_yaw_rate_rad_per_s, limits.max_yaw_rate_rad_per_s);
+        let wz = cmd.wz_rad_per_s.clamp(
+            -limits.max_yaw_rate_rad_per_s,
+            limits.max_yaw_rate_rad_per_s,
+        );
         let target = [vx, vy, vz];
         let a = if limits.lag_time_constant_s > 0.0 {
             (dt_s / limits.lag_time_constant_s).min(1.0)
@@ -293,6 +310,9 @@ mod tests {
         for _ in 0..20 {
             s = s.advanced(&limits, 0.0, 0.01);
         }
-        assert_eq!(s.velocity_m_per_s, [0.0; 3], "watchdog zeroes a stale command");
+        assert!(
+            s.velocity_m_per_s.iter().all(|v| v.abs() < 1e-12),
+            "watchdog zeroes a stale command"
+        );
     }
 }

@@ -19,7 +19,12 @@ pub struct Heightmap {
 impl Heightmap {
     /// Builds the heightmap of grains of radius `radius_m` over a `size_m` floor centred on
     /// the origin: each cell holds the highest sphere surface over its centre.
-    pub fn from_grains(centers_m: &[[f32; 3]], radius_m: f64, size_m: [f64; 2], cell_m: f64) -> Self {
+    pub fn from_grains(
+        centers_m: &[[f32; 3]],
+        radius_m: f64,
+        size_m: [f64; 2],
+        cell_m: f64,
+    ) -> Self {
         let nx = (size_m[0] / cell_m).ceil().max(1.0) as usize;
         let ny = (size_m[1] / cell_m).ceil().max(1.0) as usize;
         let origin_m = [-size_m[0] / 2.0, -size_m[1] / 2.0];

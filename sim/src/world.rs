@@ -30,6 +30,12 @@ pub struct WorldStats {
     pub kinematic_steps: u64,
     /// Sum over physics steps of the dynamic grain count (divide by `physics_steps`).
     pub dynamic_grain_steps: u64,
+    /// Wall time in the activity window's bookkeeping, seconds.
+    pub activity_wall_s: f64,
+    /// Wall time computing cohesion forces, seconds.
+    pub cohesion_wall_s: f64,
+    /// Wall time in Rapier's pipeline step, seconds.
+    pub rapier_wall_s: f64,
 }
 
 /// What one step did.
@@ -49,6 +55,7 @@ struct SnapshotData {
     version: u32,
     physics: PhysicsWorld,
     grains: Vec<RigidBodyHandle>,
+    colliders: Vec<ColliderHandle>,
     tool_body: RigidBodyHandle,
     dynamic: Vec<bool>,
     tool: ToolState,
@@ -56,7 +63,11 @@ struct SnapshotData {
     stats: WorldStats,
 }
 
-const SNAPSHOT_VERSION: u32 = 1;
+const SNAPSHOT_VERSION: u32 = 2;
+
+/// Friction of the tool (3D-printed plastic; kinetic sand does not stick to it). Overridable
+/// for calibration with `SANDSERVO_TOOL_FRICTION`.
+const TOOL_FRICTION: Real = 0.1;
 
 /// A kinetic-sand world.
 pub struct SandWorld {
@@ -66,7 +77,12 @@ pub struct SandWorld {
     sandbox: SandboxView,
     base_yaw_rad: f64,
     grains: Vec<RigidBodyHandle>,
+    colliders: Vec<ColliderHandle>,
     dynamic: Vec<bool>,
+    /// Whether a grain's collider takes part in collision detection: dynamic grains and the
+    /// frozen grains within reach of one (the shell); deeper frozen grains are switched off so
+    /// that Rapier's narrow phase does not walk their ~40k resting pairs every step.
+    enabled: Vec<bool>,
     centers: Vec<[f32; 3]>,
     speeds: Vec<f32>,
     albedo: Vec<f32>,
@@ -105,7 +121,7 @@ impl SandWorld {
             scene.sandbox.inner_size_m,
             scene.seed,
         );
-        let tool_start = home_position_m(scene);
+        let tool_start = home_position_m(scene)?;
         let mut world = SandWorld::from_parts(
             material,
             config,
@@ -162,18 +178,6 @@ impl SandWorld {
 
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -GRAVITY_M_PER_S2 as f32);
-        let ip = &mut physics.integration_parameters;
-        ip.dt = config.dt_s as Real;
-        ip.num_solver_iterations = config.solver_iterations;
-        ip.length_unit = (2.0 * r * config.length_unit_diameters) as Real;
-        ip.contact_softness = SpringCoefficients::new(
-            config.contact_natural_frequency_hz as Real,
-            config.contact_damping_ratio as Real,
-        );
-        ip.static_contact_softness = SpringCoefficients::new(
-            2.0 * config.contact_natural_frequency_hz as Real,
-            config.contact_damping_ratio as Real,
-        );
 
         // The sandbox: one fixed body, a thick floor under z = 0 and four walls around it.
         let sb = sandbox;
@@ -198,6 +202,7 @@ impl SandWorld {
 
         // The grains: dynamic balls with locked rotations (rolling resistance).
         let mut grains = Vec::with_capacity(centers_m.len());
+        let mut colliders = Vec::with_capacity(centers_m.len());
         for c in centers_m {
             let body = RigidBodyBuilder::dynamic()
                 .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
@@ -207,8 +212,9 @@ impl SandWorld {
                 .density(material.grain_density_kg_per_m3 as Real)
                 .friction(material.friction as Real)
                 .restitution(0.0);
-            let (handle, _) = physics.insert(body, collider);
+            let (handle, collider) = physics.insert(body, collider);
             grains.push(handle);
+            colliders.push(collider);
         }
 
         // The tool: a kinematic body carrying the tip and handle boxes.
@@ -216,16 +222,15 @@ impl SandWorld {
             position_m: tool_start_m,
             ..ToolState::default()
         };
-        let tool_body = physics.insert_body(
-            RigidBodyBuilder::kinematic_position_based().pose(tool_pose_world(&tool)),
-        );
+        let tool_body = physics
+            .insert_body(RigidBodyBuilder::kinematic_position_based().pose(tool_pose_world(&tool)));
         for (center, half, pitch, _) in tool_shape.local_boxes() {
             let c = ColliderBuilder::cuboid(half[0] as Real, half[1] as Real, half[2] as Real)
                 .position(Pose::from_parts(
                     Vector::new(center[0] as f32, center[1] as f32, center[2] as f32),
                     Rotation::from_rotation_y(pitch as f32),
                 ))
-                .friction(0.5)
+                .friction(TOOL_FRICTION)
                 .restitution(0.0);
             physics
                 .colliders
@@ -237,14 +242,16 @@ impl SandWorld {
             .map(|_| rng.random_range(0.80f32..1.12))
             .collect();
         let n = centers_m.len();
-        Ok(SandWorld {
+        let mut world = SandWorld {
             physics,
             material,
-            config,
+            config: config.clone(),
             sandbox,
             base_yaw_rad,
             grains,
+            colliders,
             dynamic: vec![true; n],
+            enabled: vec![true; n],
             centers: centers_m
                 .iter()
                 .map(|c| [c[0] as f32, c[1] as f32, c[2] as f32])
@@ -258,7 +265,9 @@ impl SandWorld {
             time_s: 0.0,
             grid: NeighbourGrid::default(),
             stats: WorldStats::default(),
-        })
+        };
+        world.set_config(config)?;
+        Ok(world)
     }
 
     /// The material.
@@ -271,9 +280,35 @@ impl SandWorld {
         &self.config
     }
 
+    /// Replaces the solver and speed settings (e.g. to switch the activity window off).
+    pub fn set_config(&mut self, config: SimConfig) -> Result<(), SimError> {
+        config.validate()?;
+        let ip = &mut self.physics.integration_parameters;
+        ip.dt = config.dt_s as Real;
+        ip.num_solver_iterations = config.solver_iterations;
+        ip.length_unit =
+            (2.0 * self.material.grain_radius_m * config.length_unit_diameters) as Real;
+        ip.contact_softness = SpringCoefficients::new(
+            config.contact_natural_frequency_hz as Real,
+            config.contact_damping_ratio as Real,
+        );
+        ip.static_contact_softness = SpringCoefficients::new(
+            2.0 * config.contact_natural_frequency_hz as Real,
+            config.contact_damping_ratio as Real,
+        );
+        self.config = config;
+        Ok(())
+    }
+
     /// Simulated time, seconds.
     pub fn time_s(&self) -> f64 {
         self.time_s
+    }
+
+    /// Rapier's own stage timings (profiling only).
+    #[doc(hidden)]
+    pub fn rapier_counters(&mut self) -> &mut rapier3d::counters::Counters {
+        &mut self.physics.physics_pipeline.counters
     }
 
     /// Counters.
@@ -363,34 +398,49 @@ impl SandWorld {
         let reach = t[0].hypot(t[1]);
         let hx = f64::from(self.sandbox.inner_size_m[0]) / 2.0 - reach;
         let hy = f64::from(self.sandbox.inner_size_m[1]) / 2.0 - reach;
-        [p[0].clamp(-hx, hx), p[1].clamp(-hy, hy), p[2].clamp(0.0, 1.0)]
+        [
+            p[0].clamp(-hx, hx),
+            p[1].clamp(-hy, hy),
+            p[2].clamp(0.0, 1.0),
+        ]
     }
 
     /// Advances the world by one step of `dt_s` with the held command.
     pub fn step(&mut self) -> StepInfo {
         let dt = self.config.dt_s;
-        let mut next = self
-            .tool
-            .advanced(&self.tool_limits, self.base_yaw_rad, dt);
+        let mut next = self.tool.advanced(&self.tool_limits, self.base_yaw_rad, dt);
+        // At a workspace limit the tool stops along that axis.
         let clamped = self.clamp_tool(next.position_m);
-        if clamped != next.position_m {
-            for a in 0..3 {
-                if clamped[a] != next.position_m[a] {
-                    next.velocity_m_per_s[a] = 0.0;
-                }
+        for ((v, p), c) in next
+            .velocity_m_per_s
+            .iter_mut()
+            .zip(&next.position_m)
+            .zip(clamped)
+        {
+            if (c - p).abs() > 0.0 {
+                *v = 0.0;
             }
-            next.position_m = clamped;
         }
+        next.position_m = clamped;
+        let t0 = std::time::Instant::now();
+        let cell = self.grid_cell_m();
+        self.grid.rebuild(&self.centers, cell);
         self.update_activity(&next);
+        self.update_shell();
+        self.stats.activity_wall_s += t0.elapsed().as_secs_f64();
         let dynamic = self.dynamic_grains();
         let pose = tool_pose_world(&next);
         let physics = dynamic > 0;
         if physics {
+            let t0 = std::time::Instant::now();
             self.apply_cohesion();
+            self.stats.cohesion_wall_s += t0.elapsed().as_secs_f64();
             if let Some(b) = self.physics.bodies.get_mut(self.tool_body) {
                 b.set_next_kinematic_position(pose);
             }
+            let t0 = std::time::Instant::now();
             self.physics.step();
+            self.stats.rapier_wall_s += t0.elapsed().as_secs_f64();
             self.refresh_dynamic_state();
             self.stats.physics_steps += 1;
             self.stats.dynamic_grain_steps += dynamic as u64;
@@ -431,7 +481,10 @@ impl SandWorld {
     /// Returns the simulated time spent.
     pub fn settle(&mut self, min_s: f64, max_s: f64) -> Result<f64, SimError> {
         if !(min_s.is_finite() && max_s.is_finite() && min_s >= 0.0 && max_s >= min_s) {
-            return Err(invalid("settle", format!("bad time bounds [{min_s}, {max_s}]")));
+            return Err(invalid(
+                "settle",
+                format!("bad time bounds [{min_s}, {max_s}]"),
+            ));
         }
         self.stop_tool();
         for i in 0..self.grains.len() {
@@ -455,6 +508,20 @@ impl SandWorld {
         Ok(self.time_s - start)
     }
 
+    /// With the tool still, steps until the dynamic grains have come to rest and been frozen by
+    /// the activity window (or `max_s` passes): how an action ends early once nothing moves.
+    /// Returns the simulated time spent.
+    pub fn settle_local(&mut self, max_s: f64) -> f64 {
+        let start = self.time_s;
+        while self.time_s - start < max_s {
+            let info = self.step();
+            if !info.physics || (self.config.all_dynamic && self.is_settled()) {
+                break;
+            }
+        }
+        self.time_s - start
+    }
+
     fn set_dynamic(&mut self, i: usize, on: bool) {
         if self.dynamic[i] == on {
             return;
@@ -471,24 +538,18 @@ impl SandWorld {
         self.speeds[i] = 0.0;
     }
 
-    /// World AABB of the tool's boxes at `state`, grown by `margin`.
-    fn tool_aabb(&self, state: &ToolState, margin: f64) -> ([f64; 3], [f64; 3]) {
-        let mut lo = [f64::MAX; 3];
-        let mut hi = [f64::MIN; 3];
-        for b in state.boxes(&self.tool_shape) {
-            let q = b.rotation_xyzw;
-            let rot = Rotation::from_xyzw(q[0], q[1], q[2], q[3]);
-            let m = Mat3::from_quat(rot);
-            for a in 0..3 {
-                let row = m.row(a);
-                let ext = row.x.abs() * b.half_extents_m[0]
-                    + row.y.abs() * b.half_extents_m[1]
-                    + row.z.abs() * b.half_extents_m[2];
-                lo[a] = lo[a].min(f64::from(b.center_m[a] - ext) - margin);
-                hi[a] = hi[a].max(f64::from(b.center_m[a] + ext) + margin);
-            }
-        }
-        (lo, hi)
+    /// The tool's boxes at `state` as (centre, world-to-box rotation, half extents): what the
+    /// activity window measures distances to.
+    fn tool_frames(&self, state: &ToolState) -> Vec<([f32; 3], Rotation, [f32; 3])> {
+        state
+            .boxes(&self.tool_shape)
+            .iter()
+            .map(|b| {
+                let q = b.rotation_xyzw;
+                let rot = Rotation::from_xyzw(q[0], q[1], q[2], q[3]);
+                (b.center_m, rot.inverse(), b.half_extents_m)
+            })
+            .collect()
     }
 
     fn update_activity(&mut self, next: &ToolState) {
@@ -498,26 +559,36 @@ impl SandWorld {
             }
             return;
         }
-        let m = self.config.activity_margin_m;
-        let (a_lo, a_hi) = self.tool_aabb(&self.tool, m);
-        let (b_lo, b_hi) = self.tool_aabb(next, m);
-        let lo: [f64; 3] = std::array::from_fn(|a| a_lo[a].min(b_lo[a]));
-        let hi: [f64; 3] = std::array::from_fn(|a| a_hi[a].max(b_hi[a]));
-        let keep = 0.5 * m;
-        let inside = |p: &[f32; 3], grow: f64| {
-            (0..3).all(|a| f64::from(p[a]) >= lo[a] - grow && f64::from(p[a]) <= hi[a] + grow)
+        let m = self.config.activity_margin_m as f32;
+        // The next pose is one step (< 2 mm) from the current one: the margin covers the sweep.
+        let frames = self.tool_frames(next);
+        let keep = 1.5 * m;
+        // Distance from a grain centre to the nearest tool box (0 inside), metres.
+        let distance = |p: &[f32; 3]| {
+            frames
+                .iter()
+                .map(|(c, to_box, half)| {
+                    let local = *to_box * Vector::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+                    let out = Vector::new(
+                        (local.x.abs() - half[0]).max(0.0),
+                        (local.y.abs() - half[1]).max(0.0),
+                        (local.z.abs() - half[2]).max(0.0),
+                    );
+                    out.length()
+                })
+                .fold(f32::MAX, f32::min)
         };
         let freeze_v = self.config.freeze_speed_m_per_s as f32;
         let wake_v = self.config.wake_speed_m_per_s as f32;
         let mut wake_around = Vec::new();
         for i in 0..self.grains.len() {
-            let p = self.centers[i];
-            if inside(&p, 0.0) {
+            let d = distance(&self.centers[i]);
+            if d < m {
                 self.set_dynamic(i, true);
             } else if self.dynamic[i] {
                 if self.speeds[i] > wake_v {
                     wake_around.push(i);
-                } else if self.speeds[i] < freeze_v && !inside(&p, keep) {
+                } else if self.speeds[i] < freeze_v && d > keep {
                     self.set_dynamic(i, false);
                 }
             }
@@ -525,7 +596,6 @@ impl SandWorld {
         if !wake_around.is_empty() {
             let r = self.material.grain_radius_m as f32;
             let reach2 = (2.0 * r + self.material.cohesion_gap_m() as f32 + 0.2 * r).powi(2);
-            self.grid.rebuild(&self.centers, 2.0 * r * 1.2);
             let mut to_wake = Vec::new();
             for &i in &wake_around {
                 let p = self.centers[i];
@@ -541,16 +611,55 @@ impl SandWorld {
         }
     }
 
+    /// Cell of the neighbour grid: wider than the cohesion range, the wake reach and the shell.
+    fn grid_cell_m(&self) -> f32 {
+        let r = self.material.grain_radius_m as f32;
+        (2.0 * r + self.material.cohesion_gap_m() as f32).max(3.0 * r)
+    }
+
+    /// Enables the colliders of dynamic grains and of frozen grains within reach of one
+    /// (centre distance < 3 r: contact plus more than a step's travel), disables the rest.
+    /// Uses the grid built at the start of the step.
+    fn update_shell(&mut self) {
+        let n = self.grains.len();
+        let mut want = self.dynamic.clone();
+        if self.config.all_dynamic {
+            want.iter_mut().for_each(|w| *w = true);
+        } else {
+            let reach2 = (3.0 * self.material.grain_radius_m as f32).powi(2);
+            for i in 0..n {
+                if !self.dynamic[i] {
+                    continue;
+                }
+                let p = self.centers[i];
+                self.grid.for_each_near(&p, |j| {
+                    if dist2(&p, &self.centers[j]) < reach2 {
+                        want[j] = true;
+                    }
+                });
+            }
+        }
+        for i in 0..n {
+            if want[i] != self.enabled[i] {
+                if let Some(c) = self.physics.colliders.get_mut(self.colliders[i]) {
+                    c.set_enabled(want[i]);
+                }
+                self.enabled[i] = want[i];
+            }
+        }
+    }
+
+    /// Grains whose colliders currently take part in collision detection.
+    pub fn enabled_grains(&self) -> usize {
+        self.enabled.iter().filter(|e| **e).count()
+    }
+
     /// Resets the grains' forces and applies the liquid-bridge cohesion to dynamic grains.
     fn apply_cohesion(&mut self) {
         let f_c = self.material.cohesion_force_n() as f32;
         let r = self.material.grain_radius_m as f32;
         let gap = self.material.cohesion_gap_m() as f32;
-        let cell = 2.0 * r + gap;
         let need_forces = f_c > 0.0;
-        if need_forces {
-            self.grid.rebuild(&self.centers, cell);
-        }
         let reach2 = (2.0 * r + gap).powi(2);
         for i in 0..self.grains.len() {
             if !self.dynamic[i] {
@@ -608,13 +717,16 @@ impl SandWorld {
             let c = self.centers[i];
             let (x, y) = (f64::from(c[0]), f64::from(c[1]));
             if x >= x_m[0] && x <= x_m[1] && y >= y_m[0] && y <= y_m[1] {
-                self.physics.remove_body_with_colliders(self.grains[i], true);
+                self.physics
+                    .remove_body_with_colliders(self.grains[i], true);
                 removed += 1;
             } else {
                 keep.push(i);
             }
         }
         self.grains = keep.iter().map(|&i| self.grains[i]).collect();
+        self.colliders = keep.iter().map(|&i| self.colliders[i]).collect();
+        self.enabled = keep.iter().map(|&i| self.enabled[i]).collect();
         self.dynamic = keep.iter().map(|&i| self.dynamic[i]).collect();
         self.centers = keep.iter().map(|&i| self.centers[i]).collect();
         self.speeds = keep.iter().map(|&i| self.speeds[i]).collect();
@@ -667,8 +779,9 @@ impl SandWorld {
         }
     }
 
-    /// Writes the whole world state to `path` (binary, bit-exact).
-    pub fn save_snapshot(&self, path: &Path) -> Result<(), SimError> {
+    /// Writes the whole world state to `path` (binary, bit-exact). See
+    /// [`SandWorld::snapshot_bytes`].
+    pub fn save_snapshot(&mut self, path: &Path) -> Result<(), SimError> {
         let bytes = self.snapshot_bytes()?;
         std::fs::write(path, bytes).map_err(|e| SimError::Snapshot {
             path: path.to_path_buf(),
@@ -693,21 +806,30 @@ impl SandWorld {
     }
 
     /// The whole world state as bytes.
-    pub fn snapshot_bytes(&self) -> Result<Vec<u8>, SimError> {
+    ///
+    /// Rapier keeps a little solver state that it does not serialise (warm-start caches of
+    /// contact clusters, pipeline work lists). So that this world and every world restored
+    /// from the snapshot continue bit for bit alike, taking a snapshot also restores this
+    /// world from it: the continuation after a snapshot may differ (by a lost warm start)
+    /// from the one without, never between the original and its copies.
+    pub fn snapshot_bytes(&mut self) -> Result<Vec<u8>, SimError> {
         let data = SnapshotDataRef {
             version: SNAPSHOT_VERSION,
             physics: &self.physics,
             grains: &self.grains,
+            colliders: &self.colliders,
             tool_body: self.tool_body,
             dynamic: &self.dynamic,
             tool: self.tool,
             time_s: self.time_s,
             stats: self.stats,
         };
-        postcard::to_stdvec(&data).map_err(|e| SimError::Snapshot {
+        let bytes = postcard::to_stdvec(&data).map_err(|e| SimError::Snapshot {
             path: "<memory>".into(),
             message: e.to_string(),
-        })
+        })?;
+        self.restore_bytes(&bytes)?;
+        Ok(bytes)
     }
 
     /// Restores from [`SandWorld::snapshot_bytes`].
@@ -731,11 +853,13 @@ impl SandWorld {
             });
         }
         let mut physics = data.physics;
+        physics.physics_pipeline = PhysicsPipeline::new();
         // Workspace-only parts (pipeline buffers, CCD) are not serialised: fresh ones behave
         // identically, which the snapshot test checks.
         physics.integration_parameters = self.physics.integration_parameters;
         self.physics = physics;
         self.grains = data.grains;
+        self.colliders = data.colliders;
         self.tool_body = data.tool_body;
         self.dynamic = data.dynamic;
         self.tool = data.tool;
@@ -745,8 +869,17 @@ impl SandWorld {
             if let Some(b) = self.physics.bodies.get(self.grains[i]) {
                 let t = b.translation();
                 self.centers[i] = [t.x, t.y, t.z];
-                self.speeds[i] = if self.dynamic[i] { b.linvel().length() } else { 0.0 };
+                self.speeds[i] = if self.dynamic[i] {
+                    b.linvel().length()
+                } else {
+                    0.0
+                };
             }
+            self.enabled[i] = self
+                .physics
+                .colliders
+                .get(self.colliders[i])
+                .is_some_and(|c| c.is_enabled());
         }
         Ok(())
     }
@@ -757,6 +890,7 @@ struct SnapshotDataRef<'a> {
     version: u32,
     physics: &'a PhysicsWorld,
     grains: &'a [RigidBodyHandle],
+    colliders: &'a [ColliderHandle],
     tool_body: RigidBodyHandle,
     dynamic: &'a [bool],
     tool: ToolState,
@@ -794,20 +928,17 @@ pub fn sandbox_view(scene: &Scene) -> Result<SandboxView, SimError> {
     Ok(v)
 }
 
-/// The tool centre point above the scene's home pixel at travel height (pinhole model of the
-/// scene's camera, looking straight down).
-pub fn home_position_m(scene: &Scene) -> [f64; 3] {
-    let cam = &scene.camera;
-    let z = scene.robot.travel_height_m;
-    let depth = cam.height_m - z;
-    let du = (scene.robot.home_px[0] - cam.cx_px) / cam.fx_px * depth;
-    let dv = (scene.robot.home_px[1] - cam.cy_px) / cam.fy_px * depth;
-    // Image u along camera x, v along camera -y (world), rotated by the camera yaw.
-    let (c, s) = (cam.yaw_rad.cos(), cam.yaw_rad.sin());
-    let (ex, ey) = (du, -dv);
-    [
-        cam.center_m[0] + c * ex - s * ey,
-        cam.center_m[1] + s * ex + c * ey,
-        z,
-    ]
+/// The tool centre point above the scene's home pixel, at travel height.
+pub fn home_position_m(scene: &Scene) -> Result<[f64; 3], SimError> {
+    let camera = crate::camera::Camera::from_spec(&scene.camera)
+        .map_err(|e| invalid("camera", e.to_string()))?;
+    let [u, v] = scene.robot.home_px;
+    camera
+        .unproject_to_plane(u, v, scene.robot.travel_height_m)
+        .ok_or_else(|| {
+            invalid(
+                "robot.travel_height_m",
+                "home height is not below the camera",
+            )
+        })
 }

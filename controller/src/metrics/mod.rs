@@ -22,4 +22,3 @@ pub use shape::{chamfer_distance_px, mask_iou};
 
 mod mutual_info;
 mod shape;
-

@@ -122,7 +122,11 @@ pub fn image_error(current: &GrayImage, desired: &GrayImage, params: &ErrorParam
 }
 
 /// `e_k` of two RGB images, compared on their luminance (OpenCV `RGB2GRAY`).
-pub fn image_error_rgb(current: &RgbImage, desired: &RgbImage, params: &ErrorParams) -> Result<f64> {
+pub fn image_error_rgb(
+    current: &RgbImage,
+    desired: &RgbImage,
+    params: &ErrorParams,
+) -> Result<f64> {
     check_pair("image error", current.dimensions(), desired.dimensions())?;
     image_error(
         &cv::to_grey("current image", current)?,

@@ -61,3 +61,33 @@ pub fn chamfer_distance_px(a: &[[f64; 2]], b: &[[f64; 2]]) -> Result<f64> {
     };
     Ok(0.5 * (one_way(a, b) + one_way(b, a)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::Luma;
+
+    #[test]
+    fn iou_of_overlapping_rectangles() {
+        let rect = |u0: u32, u1: u32| {
+            GrayImage::from_fn(10, 10, |u, _| {
+                Luma([if (u0..u1).contains(&u) { 255 } else { 0 }])
+            })
+        };
+        // Columns 0..6 and 3..9: intersection 3 columns, union 9.
+        let iou = mask_iou(&rect(0, 6), &rect(3, 9)).expect("same size");
+        assert!((iou - 3.0 / 9.0).abs() < 1e-12);
+        let empty = GrayImage::new(10, 10);
+        assert!((mask_iou(&empty, &empty).expect("same size") - 1.0).abs() < 1e-12);
+        assert!(mask_iou(&rect(0, 6), &empty).expect("same size").abs() < 1e-12);
+    }
+
+    #[test]
+    fn chamfer_of_shifted_sets() {
+        let a: Vec<[f64; 2]> = (0..50).map(|v| [10.0, f64::from(v)]).collect();
+        let b: Vec<[f64; 2]> = a.iter().map(|p| [p[0] + 3.0, p[1]]).collect();
+        assert!((chamfer_distance_px(&a, &b).expect("non-empty") - 3.0).abs() < 1e-12);
+        assert!(chamfer_distance_px(&a, &a).expect("non-empty").abs() < 1e-12);
+        assert!(chamfer_distance_px(&a, &[]).is_err());
+    }
+}

@@ -16,12 +16,14 @@
 //! (steps of 1 or √2 px within a run; a jump between runs adds no length). Sample `i` of `N`
 //! is the boundary pixel nearest to arc length `i L / (N - 1)`: both ends of the boundary are
 //! samples, and every sample is a boundary pixel. With no arc length (isolated pixels), the
-//! samples are spread uniformly by index instead.
+//! samples are spread uniformly by index instead. A blob wholly inside the ROI has a closed
+//! boundary with no ends; its samples are `L / N` apart around the loop.
 //!
 //! Ordering: the samples are sorted by `v`, then `u` (as the authors' code orders them, and as
 //! the human triplets are stored), so the order does not depend on where border following
 //! started. The sand in the paper's set-up lies on the left and its contour runs along `v`.
-//! Where order matters (distances, interpolation) contours are matched first ([`super::matching`]).
+//! Where order matters (distances, interpolation) contours are paired first
+//! ([`super::match_contours`], [`super::pair_contours`]).
 
 use image::GrayImage;
 use opencv::core::{self, Mat, Point, Vector};
@@ -96,6 +98,9 @@ impl Contour {
 pub struct Boundary {
     /// Runs of 8-connected boundary pixels `[u, v]`, px, in image coordinates.
     pub runs_px: Vec<Vec<[i32; 2]>>,
+    /// Whether the boundary is one closed loop (a blob that touches neither the ROI's edge nor
+    /// the workspace's): then it has no ends, and samples are spread over the whole loop.
+    pub closed: bool,
 }
 
 impl Boundary {
@@ -119,11 +124,15 @@ impl Boundary {
         self.runs_px.iter().map(|r| run_length(r)).sum()
     }
 
-    /// `n` samples, uniform along the arc length, sorted by `v` (see the module doc).
+    /// `n` samples, uniform along the arc length, sorted by `v` (see the module doc). An open
+    /// boundary has a sample at each end; a closed one has `n` samples `L / n` apart.
     pub fn sample(&self, n: usize) -> Contour {
         let pts: Vec<[i32; 2]> = self.points_px().collect();
         if pts.is_empty() || n == 0 {
             return Contour::default();
+        }
+        if self.closed && pts.len() > 1 {
+            return self.sample_closed(&pts, n);
         }
         // Cumulative arc length at each point; no length across a jump between runs.
         let mut cum = Vec::with_capacity(pts.len());
@@ -159,6 +168,35 @@ impl Boundary {
             let [u, v] = pts[idx];
             out.push([f64::from(u), f64::from(v)]);
         }
+        let mut c = Contour::new(out);
+        c.sort_by_v();
+        c
+    }
+}
+
+impl Boundary {
+    fn sample_closed(&self, pts: &[[i32; 2]], n: usize) -> Contour {
+        let mut cum = Vec::with_capacity(pts.len());
+        let mut s = 0.0;
+        for (i, p) in pts.iter().enumerate() {
+            if i > 0 {
+                s += step(pts[i - 1], *p);
+            }
+            cum.push(s);
+        }
+        let total = s + step(pts[pts.len() - 1], pts[0]);
+        let out = (0..n)
+            .map(|i| {
+                let target = i as f64 * total / n as f64;
+                let j = cum.partition_point(|&c| c < target).min(pts.len() - 1);
+                let j = if j > 0 && (target - cum[j - 1]) < (cum[j] - target) {
+                    j - 1
+                } else {
+                    j
+                };
+                [f64::from(pts[j][0]), f64::from(pts[j][1])]
+            })
+            .collect();
         let mut c = Contour::new(out);
         c.sort_by_v();
         c
@@ -245,7 +283,10 @@ pub(crate) fn boundary_in_mat(
         if !current.is_empty() {
             runs.push(current);
         }
-        return Ok(Boundary { runs_px: runs });
+        return Ok(Boundary {
+            runs_px: runs,
+            closed: kept.iter().all(|&k| k),
+        });
     }
     Err(ControllerError::NoBoundary {
         what: "push feature",
@@ -253,25 +294,35 @@ pub(crate) fn boundary_in_mat(
     })
 }
 
-
 #[cfg(test)]
+// Samples are pixel coordinates: exact comparison is the point.
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 
     #[test]
     fn sampling_hits_both_ends_and_is_uniform() {
         let run: Vec<[i32; 2]> = (0..=90).map(|v| [5, v]).collect();
-        let b = Boundary { runs_px: vec![run] };
+        let b = Boundary {
+            runs_px: vec![run],
+            closed: false,
+        };
         let c = b.sample(10);
         let vs: Vec<f64> = c.points_px.iter().map(|p| p[1]).collect();
-        assert_eq!(vs, vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0]);
+        assert_eq!(
+            vs,
+            vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0]
+        );
     }
 
     #[test]
     fn jumps_between_runs_add_no_length() {
         let a: Vec<[i32; 2]> = (0..=45).map(|v| [0, v]).collect();
         let b: Vec<[i32; 2]> = (0..=45).map(|v| [100, v + 200]).collect();
-        let bd = Boundary { runs_px: vec![a, b] };
+        let bd = Boundary {
+            runs_px: vec![a, b],
+            closed: false,
+        };
         assert!((bd.length_px() - 90.0).abs() < 1e-12);
         let c = bd.sample(3);
         assert_eq!(c.points_px[0], [0.0, 0.0]);

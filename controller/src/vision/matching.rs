@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControllerError, Result};
+use crate::params::ContourMatching;
 use crate::vision::contour::Contour;
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -120,6 +121,38 @@ pub fn match_contours(reference: &Contour, other: &Contour) -> Result<Contour> {
     ))
 }
 
+/// `other`, reordered so that its sample `i` is paired with `reference`'s sample `i`, by the
+/// chosen method: [`match_contours`] for [`ContourMatching::Assignment`], or rank in `v`
+/// (ties by `u`) for [`ContourMatching::ByV`].
+pub fn pair_contours(
+    reference: &Contour,
+    other: &Contour,
+    matching: ContourMatching,
+) -> Result<Contour> {
+    match matching {
+        ContourMatching::Assignment => match_contours(reference, other),
+        ContourMatching::ByV => {
+            check_pair(reference, other)?;
+            let by_v = |c: &Contour| {
+                let mut idx: Vec<usize> = (0..c.len()).collect();
+                idx.sort_by(|&i, &j| {
+                    let (a, b) = (c.points_px[i], c.points_px[j]);
+                    a[1].total_cmp(&b[1])
+                        .then(a[0].total_cmp(&b[0]))
+                        .then(i.cmp(&j))
+                });
+                idx
+            };
+            let (r, o) = (by_v(reference), by_v(other));
+            let mut out = vec![[0.0; 2]; reference.len()];
+            for (ri, oi) in r.into_iter().zip(o) {
+                out[ri] = other.points_px[oi];
+            }
+            Ok(Contour::new(out))
+        }
+    }
+}
+
 /// `d(x_m, x_n)`: the mean distance between the samples of two contours paired by index
 /// (Sect. 5.4.1, first metric), px. Match them first ([`match_contours`]) for the paper's `d`.
 pub fn mean_pair_distance_px(a: &Contour, b: &Contour) -> Result<f64> {
@@ -164,13 +197,15 @@ pub struct NearContour {
     pub scaled: bool,
 }
 
-/// Contour interpolation (Sect. 5.4.2 step 5, eq. 12): match `desired` to `current`, then
-/// `x^P⋆ = x^P*` if `d <= μ(d)`, else `x^P_k + μ(d)/d (x^P* - x^P_k)`, so that
-/// `d(x^P_k, x^P⋆) = min(d, μ(d))`. `mean_distance_px` is `μ(d)`.
+/// Contour interpolation (Sect. 5.4.2 step 5, eq. 12): pair `desired` with `current`
+/// ([`pair_contours`]), then `x^P⋆ = x^P*` if `d <= μ(d)`, else
+/// `x^P_k + μ(d)/d (x^P* - x^P_k)`, so that `d(x^P_k, x^P⋆) = min(d, μ(d))`.
+/// `mean_distance_px` is `μ(d)`.
 pub fn near_contour(
     current: &Contour,
     desired: &Contour,
     mean_distance_px: f64,
+    matching: ContourMatching,
 ) -> Result<NearContour> {
     if !(mean_distance_px.is_finite() && mean_distance_px > 0.0) {
         return Err(ControllerError::InvalidParam {
@@ -178,7 +213,7 @@ pub fn near_contour(
             reason: format!("must be finite and > 0, got {mean_distance_px}"),
         });
     }
-    let matched = match_contours(current, desired)?;
+    let matched = pair_contours(current, desired, matching)?;
     let d = mean_pair_distance_px(current, &matched)?;
     let (near, scaled) = if d <= mean_distance_px {
         (matched.clone(), false)

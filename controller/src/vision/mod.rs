@@ -18,7 +18,7 @@
 pub use contour::{Boundary, Contour, boundary};
 pub use matching::{
     NearContour, assignment, joint_height_px, match_contours, matched_distance_px,
-    mean_pair_distance_px, near_contour,
+    mean_pair_distance_px, near_contour, pair_contours,
 };
 pub use pipeline::{Frame, PushFeatures, Vision};
 pub use roi::{Roi, choose_clipped_roi, clipped_rois};

@@ -2,7 +2,7 @@
 //! frame ([`Vision`]): what one iteration of the shaping loop computes.
 
 use image::{GrayImage, RgbImage};
-use opencv::core::{self, Mat};
+use opencv::core::Mat;
 use opencv::imgproc;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -14,7 +14,7 @@ use crate::params::Params;
 use crate::vision::contour::{self, Boundary, Contour};
 use crate::vision::matching::{self, NearContour};
 use crate::vision::roi::{self, Roi};
-use crate::vision::segment::{self, mask_fraction};
+use crate::vision::segment;
 use crate::vision::tap::{self, TapImage, TapTarget};
 use crate::vision::tool::{self, ToolDetection};
 use crate::vision::workspace::{Workspace, WorkspaceCache};
@@ -126,15 +126,23 @@ impl Vision {
         let mut grey_mat = Mat::default();
         imgproc::cvt_color(&rgb, &mut grey_mat, imgproc::COLOR_RGB2GRAY, 0)?;
         let tap = tap::resample_mat(&grey_mat, &p.tap)?;
-        let sand_mask = cv::to_gray_image(&masks.sand)?;
+        let sand_pixels = opencv::core::count_non_zero(&masks.sand)?;
         Ok(Frame {
             grey: cv::to_gray_image(&grey_mat)?,
-            sand_fraction: mask_fraction(&sand_mask),
-            sand_mask,
+            sand_fraction: f64::from(sand_pixels)
+                / (f64::from(image.width()) * f64::from(image.height())),
+            sand_mask: cv::to_gray_image(&masks.sand)?,
             tool_mask: cv::to_gray_image(&masks.tool)?,
             tool,
             tap,
         })
+    }
+
+    /// Tool detection alone, for tracking the tool at camera rate while an action runs (about
+    /// a third of [`frame`](Self::frame)'s cost).
+    pub fn detect_tool(&self, image: &RgbImage) -> Result<ToolDetection> {
+        let s = &self.params.segmentation;
+        tool::detect_in_mask(&segment::tool_only(image, s)?, s.min_tool_area_px)
     }
 
     /// The sand/floor boundary inside `roi` (module [`contour`](super::contour)).
@@ -163,23 +171,16 @@ impl Vision {
         let p = &self.params.roi;
         let cg = cv::gray_mat("current", &current.grey)?;
         let dg = cv::gray_mat("desired", &desired.grey)?;
-        let exclude = if p.tool_exclusion_px > 0 {
-            let ct = cv::gray_mat("current tool", &current.tool_mask)?;
-            let dt = cv::gray_mat("desired tool", &desired.tool_mask)?;
-            let mut both = Mat::default();
-            core::bitwise_or_def(&ct, &dt, &mut both)?;
-            let side = 2 * p.tool_exclusion_px + 1;
-            let mut grown = Mat::default();
-            if let Some(k) = cv::ellipse(side)? {
-                imgproc::dilate_def(&both, &mut grown, &k)?;
-            }
-            Some(grown)
-        } else {
-            None
-        };
-        let keep = self.workspace.mask(current.width_px(), current.height_px());
-        let roi = roi::identify(&cg, &dg, exclude.as_ref(), keep.as_deref(), p)?;
-        Ok(roi.map(|r| pad(r, p.padding_px, current.width_px(), current.height_px())))
+        let (w, h) = (current.width_px(), current.height_px());
+        let exclude: Vec<Roi> = [current.tool(), desired.tool()]
+            .into_iter()
+            .filter_map(|t| t.blob())
+            .map(|b| b.bbox.padded(p.tool_exclusion_px, w, h))
+            .filter(|r| r.width_px > 0 && r.height_px > 0)
+            .collect();
+        let keep = self.workspace.mask(w, h);
+        let roi = roi::identify(&cg, &dg, &exclude, keep.as_deref(), p)?;
+        Ok(roi.map(|r| r.padded(p.padding_px, w, h)))
     }
 
     /// Clipped ROI chosen at random (Sect. 5.4.2 steps 2-3) from an identified ROI.
@@ -203,7 +204,8 @@ impl Vision {
         let clipped_roi = self.choose_clipped_roi(roi, rng);
         let now = self.push_feature(current, clipped_roi)?;
         let goal = self.push_feature(desired, clipped_roi)?;
-        let near = matching::near_contour(&now, &goal, self.params.push.mean_distance_px)?;
+        let push = &self.params.push;
+        let near = matching::near_contour(&now, &goal, push.mean_distance_px, push.matching)?;
         Ok(Some(PushFeatures {
             roi,
             clipped_roi,
@@ -237,7 +239,11 @@ impl Vision {
     }
 
     /// The mutual-information terms between the two frames' grey images.
-    pub fn mutual_information(&self, current: &Frame, desired: &Frame) -> Result<MutualInformation> {
+    pub fn mutual_information(
+        &self,
+        current: &Frame,
+        desired: &Frame,
+    ) -> Result<MutualInformation> {
         check_sizes("image error", current, desired)?;
         metrics::mutual_information(&current.grey, &desired.grey, self.params.error.bins)
     }
@@ -252,12 +258,4 @@ fn check_sizes(what: &'static str, current: &Frame, desired: &Frame) -> Result<(
         });
     }
     Ok(())
-}
-
-fn pad(r: Roi, by: u32, width_px: u32, height_px: u32) -> Roi {
-    let u0 = r.u_px.saturating_sub(by);
-    let v0 = r.v_px.saturating_sub(by);
-    let u1 = (r.u_px + r.width_px).saturating_add(by).min(width_px);
-    let v1 = (r.v_px + r.height_px).saturating_add(by).min(height_px);
-    Roi::new(u0, v0, u1 - u0, v1 - v0)
 }

@@ -8,7 +8,7 @@ use opencv::prelude::*;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::cv;
+use crate::cv::{self, Kernel};
 use crate::error::{ControllerError, Result};
 use crate::params::RoiParams;
 
@@ -60,8 +60,7 @@ impl Roi {
         let fits = |start: u32, len: u32, n: u32| {
             len > 0 && start.checked_add(len).is_some_and(|end| end <= n)
         };
-        if fits(self.u_px, self.width_px, width_px) && fits(self.v_px, self.height_px, height_px)
-        {
+        if fits(self.u_px, self.width_px, width_px) && fits(self.v_px, self.height_px, height_px) {
             Ok(())
         } else {
             Err(ControllerError::RoiOutsideImage {
@@ -72,9 +71,31 @@ impl Roi {
         }
     }
 
+    /// This ROI grown by `by_px` on every side, clipped to a `width_px x height_px` image.
+    pub fn padded(&self, by_px: u32, width_px: u32, height_px: u32) -> Roi {
+        let u0 = self.u_px.saturating_sub(by_px).min(width_px);
+        let v0 = self.v_px.saturating_sub(by_px).min(height_px);
+        let u1 = self
+            .u_px
+            .saturating_add(self.width_px)
+            .saturating_add(by_px)
+            .min(width_px);
+        let v1 = self
+            .v_px
+            .saturating_add(self.height_px)
+            .saturating_add(by_px)
+            .min(height_px);
+        Roi::new(u0, v0, u1.saturating_sub(u0), v1.saturating_sub(v0))
+    }
+
     pub(crate) fn rect(&self) -> Rect {
         let i = |x: u32| i32::try_from(x).unwrap_or(i32::MAX);
-        Rect::new(i(self.u_px), i(self.v_px), i(self.width_px), i(self.height_px))
+        Rect::new(
+            i(self.u_px),
+            i(self.v_px),
+            i(self.width_px),
+            i(self.height_px),
+        )
     }
 }
 
@@ -91,7 +112,7 @@ pub fn clipped_rois(roi: Roi, height_px: u32, step_px: u32) -> Vec<Roi> {
         .step_by(step as usize)
         .map(|dv| Roi::new(roi.u_px, roi.v_px + dv, roi.width_px, height_px))
         .collect();
-    if last % step != 0 {
+    if !last.is_multiple_of(step) {
         out.push(Roi::new(roi.u_px, roi.v_px + last, roi.width_px, height_px));
     }
     out
@@ -114,13 +135,14 @@ pub fn choose_clipped_roi<R: Rng + ?Sized>(
 /// ROI identification (Sect. 5.4.2 step 1, as Sect. 5.4.1 step 5): the bounding box of the
 /// largest blob of changed pixels between two aligned grey images.
 ///
-/// A pixel has changed when `|I_k - I*| > diff_threshold`; pixels masked out by `exclude`
-/// (tool) or outside `keep` (workspace) never count. The changed mask is opened (texture speckle)
-/// and closed (one pushed region in one blob). `None` when no blob reaches `min_area_px`.
+/// A pixel has changed when `|I_k - I*| > diff_threshold`; pixels in the `exclude` rectangles
+/// (the tool) or outside `keep` (workspace) never count. The changed mask is opened (texture
+/// speckle) and closed (one pushed region in one blob) with square kernels. `None` when no blob
+/// reaches `min_area_px`.
 pub(crate) fn identify(
     current_grey: &(impl MatTraitConst + core::ToInputArray),
     desired_grey: &(impl MatTraitConst + core::ToInputArray),
-    exclude: Option<&Mat>,
+    exclude: &[Roi],
     keep: Option<&GrayImage>,
     p: &RoiParams,
 ) -> Result<Option<Roi>> {
@@ -134,12 +156,9 @@ pub(crate) fn identify(
         255.0,
         imgproc::THRESH_BINARY,
     )?;
-    if let Some(ex) = exclude {
-        let mut not_ex = Mat::default();
-        core::bitwise_not_def(ex, &mut not_ex)?;
-        let mut tmp = Mat::default();
-        core::bitwise_and_def(&changed, &not_ex, &mut tmp)?;
-        changed = tmp;
+    for r in exclude {
+        let mut area = Mat::roi_mut(&mut changed, r.rect())?;
+        area.set_to_def(&core::Scalar::all(0.0))?;
     }
     if let Some(k) = keep {
         let k = cv::gray_mat("workspace mask", k)?;
@@ -147,8 +166,18 @@ pub(crate) fn identify(
         core::bitwise_and_def(&changed, &k, &mut tmp)?;
         changed = tmp;
     }
-    let opened = cv::morph(&changed, imgproc::MORPH_OPEN, p.open_kernel_px)?;
-    let closed = cv::morph(&opened, imgproc::MORPH_CLOSE, p.close_kernel_px)?;
+    let opened = cv::morph(
+        &changed,
+        imgproc::MORPH_OPEN,
+        Kernel::Rect,
+        p.open_kernel_px,
+    )?;
+    let closed = cv::morph(
+        &opened,
+        imgproc::MORPH_CLOSE,
+        Kernel::Rect,
+        p.close_kernel_px,
+    )?;
     let Some(blob) = cv::largest_blob(&closed)? else {
         return Ok(None);
     };
@@ -174,7 +203,10 @@ mod tests {
         let roi = Roi::new(10, 20, 50, 130);
         let all = clipped_rois(roi, 100, 1);
         assert_eq!(all.len(), 31);
-        assert!(all.iter().all(|r| r.width_px == 50 && r.height_px == 100 && r.u_px == 10));
+        assert!(
+            all.iter()
+                .all(|r| r.width_px == 50 && r.height_px == 100 && r.u_px == 10)
+        );
         assert_eq!(all[0].v_px, 20);
         assert_eq!(all[30].v_px, 50);
         let coarse = clipped_rois(roi, 100, 7);

@@ -5,7 +5,7 @@ use image::{GrayImage, RgbImage};
 use opencv::core::{self, Mat, Scalar};
 use opencv::imgproc;
 
-use crate::cv;
+use crate::cv::{self, Kernel};
 use crate::error::Result;
 use crate::params::{HsvRange, SegmentationParams};
 
@@ -37,11 +37,38 @@ pub(crate) fn masks(img: &RgbImage, p: &SegmentationParams) -> Result<Masks> {
     let sand_raw = in_range(&hsv, &p.sand)?;
     // Opening drops crumbs on the floor and specks of bright floor; closing then fills the dark
     // cracks of the sand's texture.
-    let sand_open = cv::morph(&sand_raw, imgproc::MORPH_OPEN, p.sand_kernel_px)?;
-    let sand = cv::morph(&sand_open, imgproc::MORPH_CLOSE, p.sand_kernel_px)?;
+    let sand_open = cv::morph(
+        &sand_raw,
+        imgproc::MORPH_OPEN,
+        Kernel::Ellipse,
+        p.sand_kernel_px,
+    )?;
+    let sand = cv::morph(
+        &sand_open,
+        imgproc::MORPH_CLOSE,
+        Kernel::Ellipse,
+        p.sand_kernel_px,
+    )?;
     let tool_raw = in_range(&hsv, &p.tool)?;
-    let tool = cv::morph(&tool_raw, imgproc::MORPH_OPEN, p.tool_kernel_px)?;
+    let tool = cv::morph(
+        &tool_raw,
+        imgproc::MORPH_OPEN,
+        Kernel::Ellipse,
+        p.tool_kernel_px,
+    )?;
     Ok(Masks { sand, tool })
+}
+
+/// The tool mask alone (for tool tracking at camera rate, without the sand's morphology).
+pub(crate) fn tool_only(img: &RgbImage, p: &SegmentationParams) -> Result<Mat> {
+    let hsv = hsv(img)?;
+    let tool_raw = in_range(&hsv, &p.tool)?;
+    cv::morph(
+        &tool_raw,
+        imgproc::MORPH_OPEN,
+        Kernel::Ellipse,
+        p.tool_kernel_px,
+    )
 }
 
 /// The sand mask of an RGB image: 255 where the pixel is sand (low saturation, bright), 0
@@ -52,7 +79,7 @@ pub fn sand_mask(img: &RgbImage, params: &SegmentationParams) -> Result<GrayImag
 
 /// The tool-tip mask of an RGB image: 255 where the pixel is saturated blue, after an opening.
 pub fn tool_mask(img: &RgbImage, params: &SegmentationParams) -> Result<GrayImage> {
-    cv::to_gray_image(&masks(img, params)?.tool)
+    cv::to_gray_image(&tool_only(img, params)?)
 }
 
 /// Fraction of the non-zero pixels of a mask, in `[0, 1]` (0 for an empty mask).

@@ -87,7 +87,10 @@ pub fn resample_for_tap(grey: &GrayImage, params: &TapParams) -> Result<TapImage
     resample_mat(&mat, params)
 }
 
-pub(crate) fn resample_mat(grey: &(impl MatTraitConst + core::ToInputArray), params: &TapParams) -> Result<TapImage> {
+pub(crate) fn resample_mat(
+    grey: &(impl MatTraitConst + core::ToInputArray),
+    params: &TapParams,
+) -> Result<TapImage> {
     let (w, h) = (grey.cols(), grey.rows());
     if w <= 0 || h <= 0 {
         return Err(ControllerError::EmptyImage {
@@ -157,14 +160,9 @@ pub fn tap_target<R: Rng + ?Sized>(
             cells.push((col, row, d));
         }
     }
-    let max = cells
-        .iter()
-        .map(|c| c.2)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let max = cells.iter().map(|c| c.2).fold(f64::NEG_INFINITY, f64::max);
     if cells.is_empty() || !max.is_finite() {
-        return Err(ControllerError::OutsideWorkspace {
-            what: "tap target",
-        });
+        return Err(ControllerError::OutsideWorkspace { what: "tap target" });
     }
     let tol = if tie_tolerance.is_finite() {
         tie_tolerance.max(0.0)

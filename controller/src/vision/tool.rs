@@ -82,7 +82,10 @@ impl ToolDetection {
 }
 
 /// Tool detection on a tool mask (`Mat`, 8-bit, 255 = blue).
-pub(crate) fn detect_in_mask(mask: &(impl MatTraitConst + core::ToInputArray), min_area_px: u32) -> Result<ToolDetection> {
+pub(crate) fn detect_in_mask(
+    mask: &(impl MatTraitConst + core::ToInputArray),
+    min_area_px: u32,
+) -> Result<ToolDetection> {
     let Some(blob) = cv::largest_blob(mask)? else {
         return Ok(ToolDetection::NotVisible(ToolNotVisible::NoBluePixels));
     };

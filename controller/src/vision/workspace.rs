@@ -89,8 +89,14 @@ impl Workspace {
             },
         );
         let clamp = |x: f64, n: u32| x.clamp(0.0, n as f64) as u32;
-        let (u0, u1) = (clamp(lo[0].floor(), width_px), clamp(hi[0].ceil() + 1.0, width_px));
-        let (v0, v1) = (clamp(lo[1].floor(), height_px), clamp(hi[1].ceil() + 1.0, height_px));
+        let (u0, u1) = (
+            clamp(lo[0].floor(), width_px),
+            clamp(hi[0].ceil() + 1.0, width_px),
+        );
+        let (v0, v1) = (
+            clamp(lo[1].floor(), height_px),
+            clamp(hi[1].ceil() + 1.0, height_px),
+        );
         let mut mask = GrayImage::new(width_px, height_px);
         for v in v0..v1 {
             for u in u0..u1 {
@@ -142,10 +148,11 @@ impl WorkspaceCache {
             Ok(g) => g,
             Err(poisoned) => poisoned.into_inner(),
         };
-        if let Some((w, h, m)) = guard.as_ref() {
-            if (*w, *h) == (width_px, height_px) {
-                return Some(Arc::clone(m));
-            }
+        if let Some((_, _, m)) = guard
+            .as_ref()
+            .filter(|(w, h, _)| (*w, *h) == (width_px, height_px))
+        {
+            return Some(Arc::clone(m));
         }
         let m = Arc::new(self.workspace.mask(width_px, height_px));
         *guard = Some((width_px, height_px, Arc::clone(&m)));
@@ -165,8 +172,13 @@ mod tests {
 
     #[test]
     fn rectangle_includes_its_edges() {
-        let w = Workspace::polygon(vec![[150.0, 0.0], [640.0, 0.0], [640.0, 480.0], [150.0, 480.0]])
-            .expect("valid");
+        let w = Workspace::polygon(vec![
+            [150.0, 0.0],
+            [640.0, 0.0],
+            [640.0, 480.0],
+            [150.0, 480.0],
+        ])
+        .expect("valid");
         assert!(w.contains([150.0, 0.0]));
         assert!(w.contains([639.0, 479.0]));
         assert!(w.contains([300.0, 200.0]));

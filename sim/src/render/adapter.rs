@@ -45,7 +45,8 @@ pub(crate) struct Gpu {
 /// Opens a device on the adapter `choice` asks for.
 pub(crate) fn open(choice: AdapterChoice) -> Result<Gpu, RenderError> {
     // The instance honours wgpu's own variables too (WGPU_BACKEND, WGPU_ADAPTER_NAME, ...).
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all());
     let force_fallback_adapter = choice == AdapterChoice::CpuFallback;
     // No surface: we render off-screen only, so any adapter that can render will do.

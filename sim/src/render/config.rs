@@ -51,19 +51,30 @@ pub struct Appearance {
     pub handle_rgb: [f32; 3],
     /// How far the table lies below the sandbox floor's top face, metres (floor thickness).
     pub table_drop_m: f32,
+    /// How strongly a grain's albedo (around 1.0) shows: a grain of albedo `a` is drawn with
+    /// `1 + albedo_contrast * (a - 1)`. The world draws albedo in `0.80..1.12` (std 0.09);
+    /// 0.5 gives flat sand a V std of about 9, as in the real images' flat patches (7-11).
+    pub albedo_contrast: f32,
+    /// Drawn grain radius over the physical one. A coarse-grained packing (grains of a few
+    /// mm standing for many real ones) leaves gaps down to the floor that the real, far finer
+    /// sand never shows; drawing grains 10 % larger closes most of them. Depth then reads the
+    /// sand's top up to 10 % of a radius high (0.3 mm for 3 mm grains).
+    pub grain_radius_scale: f32,
 }
 
 impl Default for Appearance {
     fn default() -> Self {
         let rgb = |r: f32, g: f32, b: f32| [r / 255.0, g / 255.0, b / 255.0];
         Self {
-            sand_rgb: rgb(203.0, 204.0, 198.0),
+            sand_rgb: rgb(192.0, 193.0, 187.0),
             floor_rgb: rgb(22.4, 43.1, 52.0),
             wall_rgb: rgb(19.0, 36.0, 44.0),
             table_rgb: rgb(30.0, 30.0, 32.0),
             tip_rgb: rgb(0.0, 133.0, 200.0),
             handle_rgb: rgb(44.0, 50.0, 54.0),
             table_drop_m: 0.004,
+            albedo_contrast: 0.5,
+            grain_radius_scale: 1.1,
         }
     }
 }
@@ -90,7 +101,8 @@ pub struct Lighting {
     pub relief_occlusion: f32,
     /// Darkening by cast shadows of the key light (heightfield shadows).
     pub shadow_strength: f32,
-    /// Brightness lost in the image corners relative to the centre (lens vignetting).
+    /// Brightness lost in the image corners relative to the centre (lens vignetting; the real
+    /// images show none, so 0 by default).
     pub vignetting: f32,
 }
 
@@ -99,12 +111,12 @@ impl Default for Lighting {
         Self {
             key_azimuth_rad: 135f32.to_radians(),
             key_elevation_rad: 50f32.to_radians(),
-            ambient_fraction: 0.45,
-            grain_relief: 0.45,
-            grain_occlusion: 0.55,
+            ambient_fraction: 0.55,
+            grain_relief: 0.1,
+            grain_occlusion: 0.15,
             relief_occlusion: 0.6,
             shadow_strength: 0.55,
-            vignetting: 0.12,
+            vignetting: 0.0,
         }
     }
 }
@@ -141,9 +153,11 @@ pub struct RenderConfig {
     pub lighting: Lighting,
     /// Camera effects (off by default).
     pub effects: CameraEffects,
-    /// Grains deeper than this many radii below the local top of the sand are not drawn: the
-    /// camera cannot see them (a coarse grid of top heights decides). `f32::INFINITY` draws
-    /// every grain.
+    /// Grains deeper than this many radii below the local top of the sand are not drawn (a
+    /// coarse grid of top heights decides). Off (`f32::INFINITY`) by default: on settled,
+    /// random packings the grid's estimate of the top opens holes even at 3.5 radii (the
+    /// camera sees deep through gaps), and it saves little, since the splat visits grains
+    /// nearest first and rejects hidden pixels before any square root.
     pub cull_depth_radii: f32,
 }
 
@@ -154,7 +168,7 @@ impl Default for RenderConfig {
             appearance: Appearance::default(),
             lighting: Lighting::default(),
             effects: CameraEffects::default(),
-            cull_depth_radii: 2.0,
+            cull_depth_radii: f32::INFINITY,
         }
     }
 }
@@ -163,7 +177,10 @@ fn unit_rgb(field: &str, rgb: [f32; 3]) -> Result<(), RenderError> {
     if rgb.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c)) {
         Ok(())
     } else {
-        Err(invalid_config(field, format!("{rgb:?}: each channel must be in 0..=1")))
+        Err(invalid_config(
+            field,
+            format!("{rgb:?}: each channel must be in 0..=1"),
+        ))
     }
 }
 
@@ -186,9 +203,21 @@ impl RenderConfig {
         unit_rgb("appearance.tip_rgb", a.tip_rgb)?;
         unit_rgb("appearance.handle_rgb", a.handle_rgb)?;
         in_range("appearance.table_drop_m", a.table_drop_m, 0.0, 1.0)?;
+        in_range("appearance.albedo_contrast", a.albedo_contrast, 0.0, 4.0)?;
+        in_range(
+            "appearance.grain_radius_scale",
+            a.grain_radius_scale,
+            0.5,
+            2.0,
+        )?;
         let l = &self.lighting;
         in_range("lighting.key_azimuth_rad", l.key_azimuth_rad, -10.0, 10.0)?;
-        in_range("lighting.key_elevation_rad", l.key_elevation_rad, 0.05, std::f32::consts::FRAC_PI_2)?;
+        in_range(
+            "lighting.key_elevation_rad",
+            l.key_elevation_rad,
+            0.05,
+            std::f32::consts::FRAC_PI_2,
+        )?;
         in_range("lighting.ambient_fraction", l.ambient_fraction, 0.0, 1.0)?;
         in_range("lighting.grain_relief", l.grain_relief, 0.0, 1.0)?;
         in_range("lighting.grain_occlusion", l.grain_occlusion, 0.0, 1.0)?;
@@ -198,9 +227,17 @@ impl RenderConfig {
         let e = &self.effects;
         in_range("effects.noise_std_dn", e.noise_std_dn, 0.0, 64.0)?;
         in_range("effects.exposure_jitter", e.exposure_jitter, 0.0, 0.5)?;
-        in_range("effects.white_balance_jitter", e.white_balance_jitter, 0.0, 0.5)?;
-        if !(self.cull_depth_radii > 0.0) {
-            return Err(invalid_config("cull_depth_radii", format!("{} must be > 0", self.cull_depth_radii)));
+        in_range(
+            "effects.white_balance_jitter",
+            e.white_balance_jitter,
+            0.0,
+            0.5,
+        )?;
+        if self.cull_depth_radii.is_nan() || self.cull_depth_radii <= 0.0 {
+            return Err(invalid_config(
+                "cull_depth_radii",
+                format!("{} must be > 0", self.cull_depth_radii),
+            ));
         }
         Ok(())
     }

@@ -7,25 +7,31 @@ use image::RgbImage;
 
 /// OpenCV's 8-bit HSV: `H` in `0..180` (degrees / 2), `S` and `V` in `0..=255`.
 pub fn hsv(rgb: [u8; 3]) -> [u8; 3] {
-    let [r, g, b] = rgb.map(f64::from);
+    // Which channel is the maximum is decided on the integers, as OpenCV does.
+    let [r, g, b] = rgb;
     let v = r.max(g).max(b);
     let min = r.min(g).min(b);
-    let delta = v - min;
-    let s = if v > 0.0 { 255.0 * delta / v } else { 0.0 };
-    let h_deg = if delta <= 0.0 {
+    let delta = f64::from(v - min);
+    let s = if v > 0 {
+        255.0 * delta / f64::from(v)
+    } else {
+        0.0
+    };
+    let (rf, gf, bf) = (f64::from(r), f64::from(g), f64::from(b));
+    let h_deg = if v == min {
         0.0
     } else if v == r {
-        60.0 * (g - b) / delta
+        60.0 * (gf - bf) / delta
     } else if v == g {
-        120.0 + 60.0 * (b - r) / delta
+        120.0 + 60.0 * (bf - rf) / delta
     } else {
-        240.0 + 60.0 * (r - g) / delta
+        240.0 + 60.0 * (rf - gf) / delta
     };
     let h_deg = if h_deg < 0.0 { h_deg + 360.0 } else { h_deg };
     [
         ((h_deg / 2.0).round() as u32 % 180) as u8,
         s.round() as u8,
-        v.round() as u8,
+        v,
     ]
 }
 
@@ -54,7 +60,7 @@ pub fn classify(hsv: [u8; 3]) -> Class {
         Class::Sand
     } else if (88..=115).contains(&h) && s >= 150 && v >= 120 {
         Class::Tip
-    } else if (88..=115).contains(&h) && s >= 70 && v < 120 && v >= 15 {
+    } else if (88..=115).contains(&h) && s >= 70 && (15..120).contains(&v) {
         Class::Floor
     } else {
         Class::Other
@@ -128,7 +134,10 @@ pub fn check_ranges(name: &str, sand: &ClassStats, floor: &ClassStats, tip: Opti
             failures.push(what);
         }
     };
-    want(sand.median_hsv[1] <= 30.0, format!("sand S median {} > 30", sand.median_hsv[1]));
+    want(
+        sand.median_hsv[1] <= 30.0,
+        format!("sand S median {} > 30", sand.median_hsv[1]),
+    );
     want(
         (150.0..=200.0).contains(&sand.median_hsv[2]),
         format!("sand V median {} outside 150..=200", sand.median_hsv[2]),
@@ -154,8 +163,14 @@ pub fn check_ranges(name: &str, sand: &ClassStats, floor: &ClassStats, tip: Opti
             (95.0..=110.0).contains(&tip.median_hsv[0]),
             format!("tip H median {} outside 95..=110", tip.median_hsv[0]),
         );
-        want(tip.median_hsv[1] >= 200.0, format!("tip S median {} < 200", tip.median_hsv[1]));
-        want(tip.median_hsv[2] >= 150.0, format!("tip V median {} < 150", tip.median_hsv[2]));
+        want(
+            tip.median_hsv[1] >= 200.0,
+            format!("tip S median {} < 200", tip.median_hsv[1]),
+        );
+        want(
+            tip.median_hsv[2] >= 150.0,
+            format!("tip V median {} < 150", tip.median_hsv[2]),
+        );
     }
     assert!(failures.is_empty(), "{name}: {}", failures.join("; "));
 }
@@ -174,4 +189,41 @@ pub fn describe(name: &str, sand: &ClassStats, floor: &ClassStats, tip: &ClassSt
         tip.centroid_px[0],
         tip.centroid_px[1]
     )
+}
+
+/// The saturated-blue blob of the tool tip, all faces (lit or not): `H` in `90..=115`,
+/// `S >= 220` (the floor's S is at most 180), `V >= 40`. Returns (pixel count, centroid).
+pub fn blue_blob(img: &RgbImage) -> (usize, [f64; 2], Vec<bool>) {
+    let mut mask = vec![false; (img.width() * img.height()) as usize];
+    let (mut n, mut su, mut sv) = (0usize, 0.0, 0.0);
+    for (x, y, p) in img.enumerate_pixels() {
+        let [h, s, v] = hsv(p.0);
+        if (90..=115).contains(&h) && s >= 220 && v >= 40 {
+            mask[(y * img.width() + x) as usize] = true;
+            n += 1;
+            su += f64::from(x);
+            sv += f64::from(y);
+        }
+    }
+    (n, [su / n as f64, sv / n as f64], mask)
+}
+
+/// Builds the camera of `spec`, or panics naming the field.
+pub fn camera(spec: &sandservo_scenes::CameraSpec) -> sandservo_sim::camera::Camera {
+    sandservo_sim::camera::Camera::from_spec(spec).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A bed like the real images' (sand on the left ~60 % of the image, the dark floor and the
+/// tool at home on the right): 2.5 mm grains over a 14 mm base, a mound, a groove and a
+/// wavy, sloped edge.
+pub fn realistic_bed(seed: u64) -> sandservo_sim::render::fixtures::GrainSet {
+    use sandservo_sim::render::fixtures::GrainSet;
+    GrainSet::new(0.0025).hex_fill([-0.21, 0.06], [-0.16, 0.16], 0.3, seed, |x, y| {
+        let edge = 0.035 + 0.012 * (y * 25.0).sin();
+        let falloff = ((edge - x) / 0.02).clamp(0.0, 1.0);
+        let d2 = (x + 0.12).powi(2) + (y - 0.06).powi(2);
+        let mound = 0.02 * (-d2 / (2.0 * 0.03f32.powi(2))).exp();
+        let groove = 0.008 * (-((x + 0.05) / 0.01).powi(2)).exp() * f32::from(y < 0.08);
+        (0.014 + mound - groove) * falloff
+    })
 }

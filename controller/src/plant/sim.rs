@@ -1,0 +1,218 @@
+//! `SimPlant`: the simulator and its camera behind the [`Plant`] trait (feature `sim`).
+//!
+//! Time is simulated: [`Plant::wait_control_period`] advances the clock by 10 ms and steps
+//! physics up to it with the last command held (zero-order hold); a new camera frame is
+//! rendered when the controller asks for one and at least a camera period (1/30 s) has passed
+//! since the last, so the renderer runs only as often as a real RealSense would deliver frames
+//! and only while someone looks. Everything is deterministic for a given scene and seed.
+
+use super::{CameraFrame, Plant, PlantError, VelocityCommand};
+use sandservo_sim::scenario::Scenario;
+use sandservo_sim::world::home_position_m;
+use sandservo_sim::{SandWorld, SimError, ToolCommand, render::Renderer};
+use std::time::{Duration, Instant};
+
+/// Timing of the simulated plant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimPlantConfig {
+    /// Control period, seconds (the Kinova driver's 100 Hz).
+    pub control_period_s: f64,
+    /// Camera period, seconds (RealSense colour stream at 30 Hz).
+    pub camera_period_s: f64,
+    /// Longest wait for the sand to settle before an observation, seconds.
+    pub settle_max_s: f64,
+}
+
+impl Default for SimPlantConfig {
+    fn default() -> Self {
+        Self {
+            control_period_s: 0.01,
+            camera_period_s: 1.0 / 30.0,
+            settle_max_s: 2.0,
+        }
+    }
+}
+
+/// Where the simulated plant's wall time went.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SimPlantTimes {
+    /// Physics (stepping the world), wall.
+    pub physics: Duration,
+    /// Rendering camera frames, wall.
+    pub render: Duration,
+    /// Frames rendered.
+    pub frames: u64,
+}
+
+/// The simulator as a plant.
+pub struct SimPlant {
+    world: SandWorld,
+    renderer: Renderer,
+    config: SimPlantConfig,
+    clock_s: f64,
+    home_m: [f64; 3],
+    frame: Option<CameraFrame>,
+    times: SimPlantTimes,
+}
+
+impl std::fmt::Debug for SimPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimPlant")
+            .field("clock_s", &self.clock_s)
+            .field("world", &self.world)
+            .finish_non_exhaustive()
+    }
+}
+
+fn sim(e: SimError) -> PlantError {
+    PlantError::Sim(e.to_string())
+}
+
+impl SimPlant {
+    /// Wraps a prepared scenario's world and renderer; `home_m` is the arm's stored home pose
+    /// (tool centre point, world metres).
+    pub fn new(
+        world: SandWorld,
+        renderer: Renderer,
+        home_m: [f64; 3],
+        config: SimPlantConfig,
+    ) -> Self {
+        let clock_s = world.time_s();
+        SimPlant {
+            world,
+            renderer,
+            config,
+            clock_s,
+            home_m,
+            frame: None,
+            times: SimPlantTimes::default(),
+        }
+    }
+
+    /// From a prepared scenario of `scene` (the desired image stays with the caller).
+    pub fn from_scenario(
+        scenario: Scenario,
+        scene: &sandservo_scenes::Scene,
+        config: SimPlantConfig,
+    ) -> Result<(SimPlant, image::RgbImage), PlantError> {
+        let home = home_position_m(scene).map_err(sim)?;
+        let Scenario {
+            world,
+            renderer,
+            desired,
+            ..
+        } = scenario;
+        Ok((SimPlant::new(world, renderer, home, config), desired))
+    }
+
+    /// The simulated world: ground truth for metrics and reports only, never for decisions.
+    pub fn world(&self) -> &SandWorld {
+        &self.world
+    }
+
+    /// Wall time spent in physics and rendering so far.
+    pub fn times(&self) -> SimPlantTimes {
+        self.times
+    }
+
+    fn render(&mut self) -> Result<CameraFrame, PlantError> {
+        let t = Instant::now();
+        let frame = self
+            .renderer
+            .render(&self.world.view())
+            .map_err(|e| PlantError::Sim(e.to_string()))?;
+        self.times.render += t.elapsed();
+        self.times.frames += 1;
+        let sequence = self.frame.as_ref().map_or(0, |f| f.sequence + 1);
+        Ok(CameraFrame {
+            image: frame.rgb,
+            time_s: self.clock_s,
+            sequence,
+        })
+    }
+
+    fn advance_to(&mut self, time_s: f64) {
+        let t = Instant::now();
+        let dt = self.world.config().dt_s;
+        // Zero-order hold: step while the next step ends no later than the clock (half a step
+        // of tolerance keeps 10 ms control and 8.3 ms physics steps aligned on average).
+        while self.world.time_s() + 0.5 * dt < time_s {
+            self.world.step();
+        }
+        self.times.physics += t.elapsed();
+    }
+}
+
+impl Plant for SimPlant {
+    fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
+        let due = match &self.frame {
+            None => true,
+            Some(f) => self.clock_s - f.time_s >= self.config.camera_period_s - 1e-9,
+        };
+        if due {
+            let f = self.render()?;
+            self.frame = Some(f);
+        }
+        self.frame
+            .clone()
+            .ok_or_else(|| PlantError::Sim("no frame rendered".into()))
+    }
+
+    fn tool_height_m(&mut self) -> Result<f64, PlantError> {
+        Ok(self.world.tool_pose().position_m[2])
+    }
+
+    fn tool_yaw_rad(&mut self) -> Result<f64, PlantError> {
+        Ok(self.world.tool_pose().yaw_rad)
+    }
+
+    fn send_velocity(&mut self, command: VelocityCommand) -> Result<(), PlantError> {
+        let cmd = ToolCommand {
+            vx_m_per_s: command.vx_m_per_s,
+            vy_m_per_s: command.vy_m_per_s,
+            vz_m_per_s: command.vz_m_per_s,
+            wz_rad_per_s: command.wz_rad_per_s,
+        };
+        self.world
+            .set_command(cmd)
+            .map_err(|e| PlantError::CommandRefused {
+                command,
+                reason: e.to_string(),
+            })
+    }
+
+    fn stop(&mut self) -> Result<(), PlantError> {
+        self.world.stop_tool();
+        Ok(())
+    }
+
+    fn go_home(&mut self) -> Result<(), PlantError> {
+        self.world.place_tool(self.home_m, 0.0).map_err(sim)?;
+        self.frame = None;
+        Ok(())
+    }
+
+    fn wait_control_period(&mut self) -> Result<(), PlantError> {
+        self.clock_s += self.config.control_period_s;
+        let t = self.clock_s;
+        self.advance_to(t);
+        Ok(())
+    }
+
+    fn settle(&mut self) -> Result<(), PlantError> {
+        self.world.stop_tool();
+        let t = Instant::now();
+        let spent = self.world.settle_local(self.config.settle_max_s);
+        self.times.physics += t.elapsed();
+        self.clock_s = self.clock_s.max(self.world.time_s());
+        // The image after settling is a new observation.
+        if spent > 0.0 {
+            self.frame = None;
+        }
+        Ok(())
+    }
+
+    fn now_s(&self) -> f64 {
+        self.clock_s
+    }
+}

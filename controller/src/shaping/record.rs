@@ -1,0 +1,369 @@
+//! What a run records: one [`IterationRecord`] per observation, [`Event`]s as they happen,
+//! and the [`RunSummary`]; and the [`Recorder`]s that keep them (a folder, memory, nothing).
+//!
+//! A [`FolderRecorder`] writes:
+//! - `desired.png`: `I*`;
+//! - `iter_001.png`, `iter_002.png`, ...: `I_k`, the image each `e_k` was computed on;
+//! - `events.jsonl`: one JSON object per event (`"event"` names it; `wall_s`, `sim_s`);
+//! - `summary.json`: the [`RunSummary`] (`scene`, `strategy`, `select`, `seed`, `errors`
+//!   `e_1..e_K`, `actions`, `termination`, `rules_fired`, `wall_secs`, `sim_secs`,
+//!   `iterations` with ROIs, contours and timings, `config`, `params`).
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ControllerError, Result};
+use crate::params::Params;
+use crate::policy::{Action, FarthestPair, Orientation, Selected};
+use crate::servo::{ExecutionReport, LegReport};
+use crate::shaping::RunConfig;
+use crate::shaping::termination::{RuleFiring, StopRule};
+use crate::vision::{PushFeatures, TapTarget};
+use sandservo_scenes::{PushStrategy, Selection};
+
+/// An action as logged: what was executed, and what was asked before workspace clipping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionRecord {
+    /// The iteration.
+    pub k: u32,
+    /// The executed action (`"type": "push"` with `start_px`, `end_px`, `theta_rad`, or
+    /// `"type": "tap"` with `at_px`).
+    #[serde(flatten)]
+    pub action: Action,
+    /// The push strategy, for a push.
+    pub strategy: Option<PushStrategy>,
+    /// Whether clipping into the workspace moved a pixel.
+    pub clipped: bool,
+    /// The action before clipping, when clipping moved it.
+    pub requested: Option<Action>,
+    /// The approach waypoint `B` of a push, px.
+    pub approach_px: Option<[f64; 2]>,
+}
+
+/// The push features and the strategy's intermediate results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PushRecord {
+    /// ROI, clipped ROI, `x^P_k` and the near contour.
+    pub features: PushFeatures,
+    /// The farthest pair (maximum strategy).
+    pub farthest: Option<FarthestPair>,
+    /// Clipped-ROI draws used.
+    pub draws: u32,
+}
+
+/// Wall-clock seconds spent in each phase of an iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WallTimes {
+    /// Settling, waiting for the frame, vision of `I_k` and `e_k`, s.
+    pub observe_s: f64,
+    /// Selection and the policy, s.
+    pub decide_s: f64,
+    /// Planning and executing the action, s.
+    pub execute_s: f64,
+}
+
+/// One iteration: the observation `I_k`, `e_k`, and the action taken (if any).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IterationRecord {
+    /// `k`, 1-based.
+    pub k: u32,
+    /// `e_k`.
+    pub error: f64,
+    /// Plant time when `I_k` was captured, s.
+    pub observed_s: f64,
+    /// Tool centroid detected in `I_k`, px (it should be at `H`).
+    pub tool_px: Option<[f64; 2]>,
+    /// The selector's decision.
+    pub selected: Option<Selected>,
+    /// The action made.
+    pub action: Option<ActionRecord>,
+    /// Push features, for a push.
+    pub push: Option<PushRecord>,
+    /// The tap cell, for a tap.
+    pub tap: Option<TapTarget>,
+    /// The execution of the action.
+    pub execution: Option<ExecutionReport>,
+    /// Why there was no action, or what failed.
+    pub note: Option<String>,
+    /// Wall-clock split.
+    pub wall: WallTimes,
+    /// Plant time at the start of the iteration, s.
+    pub sim_start_s: f64,
+    /// Plant time at its end, s.
+    pub sim_end_s: f64,
+}
+
+/// How the run ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Termination {
+    /// Why.
+    pub rule: StopRule,
+    /// At which iteration.
+    pub k: u32,
+    /// In words.
+    pub detail: String,
+}
+
+/// Everything about a finished run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Scene name.
+    pub scene: String,
+    /// Push strategy of the protocol (in an interactive run the operator picks one per push:
+    /// see `actions[].strategy`).
+    pub strategy: PushStrategy,
+    /// Action-type selection.
+    pub select: Selection,
+    /// Seed of the controller's random draws.
+    pub seed: u64,
+    /// `α` of the automatic selection.
+    pub alpha: f64,
+    /// Tool orientation option.
+    pub orientation: Orientation,
+    /// `e_1, ..., e_K` (`e_1` from the initial image).
+    pub errors: Vec<f64>,
+    /// One object per action, in order.
+    pub actions: Vec<ActionRecord>,
+    /// How the run ended.
+    pub termination: Termination,
+    /// Every firing of the strict, relaxed and target rules.
+    pub rules_fired: Vec<RuleFiring>,
+    /// Wall-clock seconds of the whole run.
+    pub wall_secs: f64,
+    /// Plant seconds of the whole run.
+    pub sim_secs: f64,
+    /// The iterations.
+    pub iterations: Vec<IterationRecord>,
+    /// The run's configuration.
+    pub config: RunConfig,
+    /// The controller parameters used.
+    pub params: Params,
+}
+
+/// What happened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum EventKind {
+    /// The run started.
+    Started {
+        /// Scene name.
+        scene: String,
+        /// Seed.
+        seed: u64,
+    },
+    /// The tool was brought to `H`.
+    Homed,
+    /// `I_k` was observed.
+    Observed {
+        /// `k`.
+        k: u32,
+        /// `e_k`.
+        error: f64,
+        /// Tool centroid in `I_k`, px.
+        tool_px: Option<[f64; 2]>,
+    },
+    /// A termination rule fired.
+    RuleFired {
+        /// The firing.
+        firing: RuleFiring,
+    },
+    /// The action type was selected.
+    Selected {
+        /// `k`.
+        k: u32,
+        /// The choice (with the automatic rule's terms).
+        selected: Selected,
+    },
+    /// The action was decided.
+    Decided {
+        /// The action.
+        action: ActionRecord,
+    },
+    /// One leg of the action was done.
+    Leg {
+        /// `k`.
+        k: u32,
+        /// The leg.
+        leg: LegReport,
+    },
+    /// The action was executed.
+    Executed {
+        /// `k`.
+        k: u32,
+        /// Plant seconds it took.
+        duration_s: f64,
+    },
+    /// The policy found nothing to do.
+    NothingToDo {
+        /// `k`.
+        k: u32,
+        /// Why.
+        reason: String,
+    },
+    /// A failure stopped the run; the arm was stopped.
+    Aborted {
+        /// `k`.
+        k: u32,
+        /// Why.
+        reason: String,
+    },
+    /// The run ended.
+    Finished {
+        /// How.
+        termination: Termination,
+    },
+}
+
+/// An event with its times.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Wall-clock seconds since the run started.
+    pub wall_s: f64,
+    /// Plant time, s.
+    pub sim_s: f64,
+    /// What happened.
+    #[serde(flatten)]
+    pub kind: EventKind,
+}
+
+/// Keeps a run's records.
+pub trait Recorder {
+    /// The run starts: its configuration and `I*`.
+    fn start(&mut self, config: &RunConfig, desired: &RgbImage) -> Result<()>;
+    /// Something happened.
+    fn event(&mut self, event: &Event) -> Result<()>;
+    /// Iteration `record.k` is done; `image` is its `I_k`.
+    fn iteration(&mut self, record: &IterationRecord, image: &RgbImage) -> Result<()>;
+    /// The run is over.
+    fn finish(&mut self, summary: &RunSummary) -> Result<()>;
+}
+
+/// Records nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NullRecorder;
+
+impl Recorder for NullRecorder {
+    fn start(&mut self, _: &RunConfig, _: &RgbImage) -> Result<()> {
+        Ok(())
+    }
+    fn event(&mut self, _: &Event) -> Result<()> {
+        Ok(())
+    }
+    fn iteration(&mut self, _: &IterationRecord, _: &RgbImage) -> Result<()> {
+        Ok(())
+    }
+    fn finish(&mut self, _: &RunSummary) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Keeps everything in memory (tests, the suite runner).
+#[derive(Debug, Clone, Default)]
+pub struct MemoryRecorder {
+    /// The events.
+    pub events: Vec<Event>,
+    /// The iterations.
+    pub iterations: Vec<IterationRecord>,
+    /// `I_k` of each iteration, when `keep_images`.
+    pub images: Vec<RgbImage>,
+    /// Whether to keep the images.
+    pub keep_images: bool,
+    /// The summary, once finished.
+    pub summary: Option<RunSummary>,
+}
+
+impl Recorder for MemoryRecorder {
+    fn start(&mut self, _: &RunConfig, _: &RgbImage) -> Result<()> {
+        Ok(())
+    }
+    fn event(&mut self, event: &Event) -> Result<()> {
+        self.events.push(event.clone());
+        Ok(())
+    }
+    fn iteration(&mut self, record: &IterationRecord, image: &RgbImage) -> Result<()> {
+        self.iterations.push(record.clone());
+        if self.keep_images {
+            self.images.push(image.clone());
+        }
+        Ok(())
+    }
+    fn finish(&mut self, summary: &RunSummary) -> Result<()> {
+        self.summary = Some(summary.clone());
+        Ok(())
+    }
+}
+
+/// Writes a run's output folder (module doc).
+#[derive(Debug)]
+pub struct FolderRecorder {
+    dir: PathBuf,
+    events: Option<BufWriter<File>>,
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> ControllerError {
+    ControllerError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+impl FolderRecorder {
+    /// Creates the folder (and its parents) if needed. Files of an earlier run there are
+    /// overwritten.
+    pub fn create(dir: impl Into<PathBuf>) -> Result<Self> {
+        let dir = dir.into();
+        fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        Ok(Self { dir, events: None })
+    }
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// `iter_XXX.png` of iteration `k`.
+    pub fn image_path(&self, k: u32) -> PathBuf {
+        self.dir.join(format!("iter_{k:03}.png"))
+    }
+
+    fn save_png(&self, path: &Path, image: &RgbImage) -> Result<()> {
+        image.save(path).map_err(|e| io_err(path, e))
+    }
+}
+
+impl Recorder for FolderRecorder {
+    fn start(&mut self, _: &RunConfig, desired: &RgbImage) -> Result<()> {
+        self.save_png(&self.dir.join("desired.png"), desired)?;
+        let path = self.dir.join("events.jsonl");
+        let file = File::create(&path).map_err(|e| io_err(&path, e))?;
+        self.events = Some(BufWriter::new(file));
+        Ok(())
+    }
+
+    fn event(&mut self, event: &Event) -> Result<()> {
+        let path = self.dir.join("events.jsonl");
+        let Some(w) = self.events.as_mut() else {
+            return Err(io_err(&path, "event before start"));
+        };
+        serde_json::to_writer(&mut *w, event).map_err(|e| io_err(&path, e))?;
+        w.write_all(b"\n").map_err(|e| io_err(&path, e))
+    }
+
+    fn iteration(&mut self, record: &IterationRecord, image: &RgbImage) -> Result<()> {
+        self.save_png(&self.image_path(record.k), image)
+    }
+
+    fn finish(&mut self, summary: &RunSummary) -> Result<()> {
+        if let Some(mut w) = self.events.take() {
+            let path = self.dir.join("events.jsonl");
+            w.flush().map_err(|e| io_err(&path, e))?;
+        }
+        let path = self.dir.join("summary.json");
+        let text = serde_json::to_string_pretty(summary).map_err(|e| io_err(&path, e))?;
+        fs::write(&path, text + "\n").map_err(|e| io_err(&path, e))
+    }
+}

@@ -1,0 +1,55 @@
+// Pass 3 (only when the static layer changes): light every pixel once. The nearer of the
+// splatted grain and the rasterised box/table is what the camera sees. Sand is shaded with
+// the pile's slope (relief texture) tilted by the grain's own curvature, darkened in the gaps
+// between grains (occlusion by the neighbours, from the splat, plus the grain's rim);
+// everything gets the oblique key light with cast shadows, ambient light darkened by the
+// surroundings, and lens vignetting.
+
+@group(1) @binding(0) var grain_depth: texture_2d<f32>;
+@group(1) @binding(1) var grain_packed: texture_2d<f32>;
+@group(1) @binding(2) var geo_albedo: texture_2d<f32>;
+@group(1) @binding(3) var geo_normal: texture_2d<f32>;
+@group(1) @binding(4) var geo_depth: texture_2d<f32>;
+@group(1) @binding(5) var relief_tex: texture_2d<f32>;
+@group(1) @binding(6) var relief_sampler: sampler;
+
+struct ShadeOut {
+    @location(0) colour: vec4<f32>,
+    @location(1) depth_m: f32,
+};
+
+@fragment
+fn fs_shade(@builtin(position) frag: vec4<f32>) -> ShadeOut {
+    let px = pixel_index(frag);
+    let dg = textureLoad(grain_depth, px, 0).x;
+    let dr = textureLoad(geo_depth, px, 0).x;
+    // Relief texel centres sit at the centres of their blocks: sample at the same place in
+    // normalised coordinates.
+    let uv = frag.xy / (g.relief.xy * g.relief.z);
+    let relief = textureSampleLevel(relief_tex, relief_sampler, uv, 0.0);
+
+    var albedo: vec3<f32>;
+    var n: vec3<f32>;
+    var grain_occ = 0.0;
+    if (dg < dr) {
+        let p = textureLoad(grain_packed, px, 0);
+        let nxy = p.rg * 2.0 - 1.0;
+        let n_grain = vec3<f32>(nxy, sqrt(max(0.0, 1.0 - dot(nxy, nxy))));
+        let su = (relief.b - 0.5) * 4.0;
+        let sv = (relief.a - 0.5) * 4.0;
+        let grad = su * g.image_axes.xy + sv * g.image_axes.zw;
+        let n_macro = normalize(vec3<f32>(-grad, 1.0));
+        n = normalize(n_macro + g.light.z * (n_grain - vec3<f32>(0.0, 0.0, 1.0)));
+        grain_occ = min(1.0, p.b + 0.5 * (1.0 - n_grain.z));
+        albedo = g.sand_rgb.rgb * (1.0 + g.sand_rgb.w * (p.a * 2.0 - 1.0));
+    } else {
+        albedo = textureLoad(geo_albedo, px, 0).rgb;
+        n = normalize(textureLoad(geo_normal, px, 0).xyz * 2.0 - 1.0);
+    }
+    let ambient = g.light_dir.w * (1.0 - g.occlusion.x * grain_occ) * (1.0 - g.occlusion.y * relief.r);
+    let direct = key_light(n) * (1.0 - g.light.y * relief.g) * (1.0 - 0.5 * g.occlusion.x * grain_occ);
+    var out: ShadeOut;
+    out.colour = vec4<f32>(albedo * (ambient + direct) * vignette(vec2<f32>(px)), 1.0);
+    out.depth_m = min(dg, dr);
+    return out;
+}

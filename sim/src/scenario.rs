@@ -1,0 +1,86 @@
+//! A scene made ready to run: the settled world, the camera's renderer, and the desired image
+//! `I*`. For a scripted target the desired shape is made by applying the scene's scripted
+//! actions to the same initial state (feasible by construction, the paper's Hypothesis 2) and
+//! photographing it with the tool at home; the world is then restored to the initial state.
+
+use crate::error::{SimError, invalid};
+use crate::render::{RenderConfig, Renderer};
+use crate::script::{ScriptParams, run_action};
+use crate::truth::Heightmap;
+use crate::world::{SandWorld, home_position_m};
+use crate::{SimConfig, camera::Camera};
+use image::RgbImage;
+use sandservo_scenes::{Scene, Target};
+
+/// Cell size of the ground-truth heightmaps kept for metrics, metres.
+pub const TRUTH_CELL_M: f64 = 0.002;
+
+/// A prepared experiment.
+pub struct Scenario {
+    /// The world, settled, with the tool parked above the home pixel.
+    pub world: SandWorld,
+    /// The camera's renderer.
+    pub renderer: Renderer,
+    /// The desired image `I*`.
+    pub desired: RgbImage,
+    /// Ground-truth heightmap of the desired state (scripted targets only; metrics only).
+    pub desired_heightmap: Option<Heightmap>,
+}
+
+impl std::fmt::Debug for Scenario {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scenario")
+            .field("world", &self.world)
+            .field("desired_px", &self.desired.dimensions())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Builds the world, the renderer and the desired image of `scene`.
+pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Scenario, SimError> {
+    let mut world = SandWorld::with_config(scene, sim)?;
+    let camera = Camera::from_spec(&scene.camera).map_err(|e| invalid("camera", e.to_string()))?;
+    let mut renderer = Renderer::new(&camera, render)?;
+    let home = home_position_m(scene)?;
+    let (desired, desired_heightmap) = match &scene.target {
+        Target::Scripted { actions } => {
+            let start = world.snapshot_bytes()?;
+            let params = ScriptParams::from_robot(&scene.robot);
+            for action in actions {
+                run_action(&mut world, action, &params)?;
+            }
+            world.place_tool(home, 0.0)?;
+            let frame = renderer.render(&world.view())?;
+            let truth = world.heightmap(TRUTH_CELL_M);
+            world.restore_bytes(&start)?;
+            (frame.rgb, Some(truth))
+        }
+        Target::Image { path } => {
+            let img = image::open(path)
+                .map_err(|e| invalid("target.path", format!("{}: {e}", path.display())))?
+                .to_rgb8();
+            let want = (scene.camera.width_px, scene.camera.height_px);
+            if img.dimensions() != want {
+                return Err(invalid(
+                    "target.path",
+                    format!(
+                        "{} is {:?} px, the camera gives {want:?}",
+                        path.display(),
+                        img.dimensions()
+                    ),
+                ));
+            }
+            (img, None)
+        }
+    };
+    world.place_tool(home, 0.0)?;
+    // The renderer's frame counter restarts so that camera effects do not depend on how the
+    // desired image was made.
+    renderer.set_frame_index(0);
+    Ok(Scenario {
+        world,
+        renderer,
+        desired,
+        desired_heightmap,
+    })
+}

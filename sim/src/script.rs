@@ -1,0 +1,133 @@
+//! Open-loop scripted tool motions with ground truth: how a scene's desired shape is made
+//! (the same initial state, a scripted sequence of pushes and taps), and how the physics tests
+//! drive the tool. The controller never uses this: it servos on images.
+
+use crate::error::{SimError, invalid};
+use crate::tool::ToolCommand;
+use crate::world::SandWorld;
+use sandservo_scenes::{RobotSpec, ScriptedAction};
+
+/// Speeds and heights of scripted motions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScriptParams {
+    /// Height of the tool centre point while travelling, metres.
+    pub travel_height_m: f64,
+    /// Height of the tool centre point while pushing, metres.
+    pub push_height_m: f64,
+    /// Horizontal speed, m/s.
+    pub speed_xy_m_per_s: f64,
+    /// Vertical speed, m/s.
+    pub speed_z_m_per_s: f64,
+    /// Longest wait for the sand to settle after an action, seconds.
+    pub settle_max_s: f64,
+}
+
+impl ScriptParams {
+    /// From a scene's robot section.
+    pub fn from_robot(robot: &RobotSpec) -> Self {
+        ScriptParams {
+            travel_height_m: robot.travel_height_m,
+            push_height_m: robot.push_height_m,
+            speed_xy_m_per_s: robot.speed_xy_m_per_s,
+            speed_z_m_per_s: robot.speed_z_m_per_s,
+            settle_max_s: 2.0,
+        }
+    }
+}
+
+/// Moves the tool centre point in a straight line to `target_m` (world), yaw kept, at the given
+/// speeds, by velocity commands; returns when within 0.1 mm. Fails after `timeout_s`.
+pub fn move_to(
+    world: &mut SandWorld,
+    target_m: [f64; 3],
+    speed_xy_m_per_s: f64,
+    speed_z_m_per_s: f64,
+    timeout_s: f64,
+) -> Result<(), SimError> {
+    if target_m.iter().any(|v| !v.is_finite()) {
+        return Err(invalid("script target", "must be finite"));
+    }
+    let dt = world.config().dt_s;
+    let start = world.time_s();
+    let yaw = world.base_yaw_rad();
+    let (c, s) = (yaw.cos(), yaw.sin());
+    loop {
+        let p = world.tool_state().position_m;
+        let e = [target_m[0] - p[0], target_m[1] - p[1], target_m[2] - p[2]];
+        let exy = e[0].hypot(e[1]);
+        if exy < 1e-4 && e[2].abs() < 1e-4 {
+            world.set_command(ToolCommand::STOP)?;
+            world.step();
+            return Ok(());
+        }
+        if world.time_s() - start > timeout_s {
+            world.stop_tool();
+            return Err(invalid(
+                "script",
+                format!("tool did not reach {target_m:?} within {timeout_s} s (at {p:?})"),
+            ));
+        }
+        // Constant speed, slowing only within the last step so as not to overshoot.
+        let vxy = (exy / dt).min(speed_xy_m_per_s);
+        let (wx, wy) = if exy > 0.0 {
+            (e[0] / exy * vxy, e[1] / exy * vxy)
+        } else {
+            (0.0, 0.0)
+        };
+        let vz = (e[2] / dt).clamp(-speed_z_m_per_s, speed_z_m_per_s);
+        // World to base frame.
+        world.set_command(ToolCommand {
+            vx_m_per_s: c * wx + s * wy,
+            vy_m_per_s: -s * wx + c * wy,
+            vz_m_per_s: vz,
+            wz_rad_per_s: 0.0,
+        })?;
+        world.step();
+    }
+}
+
+/// Runs one scripted action: lift to travel height, travel, act, lift; then lets the sand
+/// settle (at most `settle_max_s`).
+pub fn run_action(
+    world: &mut SandWorld,
+    action: &ScriptedAction,
+    params: &ScriptParams,
+) -> Result<(), SimError> {
+    let (vxy, vz) = (params.speed_xy_m_per_s, params.speed_z_m_per_s);
+    let travel = params.travel_height_m;
+    let timeout = 30.0;
+    let p = world.tool_state().position_m;
+    move_to(world, [p[0], p[1], travel], vxy, vz, timeout)?;
+    match *action {
+        ScriptedAction::Push {
+            from_m,
+            to_m,
+            yaw_rad: _,
+        } => {
+            move_to(world, [from_m[0], from_m[1], travel], vxy, vz, timeout)?;
+            move_to(
+                world,
+                [from_m[0], from_m[1], params.push_height_m],
+                vxy,
+                vz,
+                timeout,
+            )?;
+            move_to(
+                world,
+                [to_m[0], to_m[1], params.push_height_m],
+                vxy,
+                vz,
+                timeout,
+            )?;
+            move_to(world, [to_m[0], to_m[1], travel], vxy, vz, timeout)?;
+        }
+        ScriptedAction::Tap { at_m, bottom_z_m } => {
+            move_to(world, [at_m[0], at_m[1], travel], vxy, vz, timeout)?;
+            move_to(world, [at_m[0], at_m[1], bottom_z_m], vxy, vz, timeout)?;
+            move_to(world, [at_m[0], at_m[1], travel], vxy, vz, timeout)?;
+        }
+    }
+    world.stop_tool();
+    world.settle_local(params.settle_max_s);
+    Ok(())
+}
