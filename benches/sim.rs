@@ -27,7 +27,7 @@ fn peak_rss_mib() -> f64 {
 
 fn bench_sim(c: &mut Criterion) {
     let scene = Scene::builtin("push_c").expect("built-in scene");
-    let base = SandWorld::from_scene(&scene).expect("push_c builds");
+    let mut base = SandWorld::from_scene(&scene).expect("push_c builds");
     eprintln!(
         "push_c: {} grains, peak RSS after build {:.0} MiB",
         base.grain_count(),

@@ -21,6 +21,8 @@ enum Command {
     Render(cli::render::Args),
     /// Run the vision pipeline on an image (and a desired image) and print JSON.
     Vision(cli::vision::Args),
+    /// Run one shaping experiment in the simulator and write its output folder.
+    Run(cli::run::Args),
 }
 
 fn main() -> Result<()> {
@@ -29,5 +31,6 @@ fn main() -> Result<()> {
         Command::Scenes(args) => cli::scenes::run(&args),
         Command::Render(args) => cli::render::run(&args),
         Command::Vision(args) => cli::vision::run(&args),
+        Command::Run(args) => cli::run::run(&args),
     }
 }

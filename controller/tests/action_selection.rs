@@ -1,6 +1,8 @@
 //! The schedule follows the scene's protocol, the automatic rule pushes exactly when
 //! `||x^P_k - x^P*|| > α ||Ĩ_k - Ĩ*||` (so it switches as `α` crosses their ratio), and the
 //! terminal operator maps keys to choices, shows `e_k`, re-prompts and stops at end of input.
+// Pixels, seeds and errors are compared exactly on purpose: determinism and known answers.
+#![allow(clippy::float_cmp)]
 
 mod loop_support;
 
@@ -14,8 +16,11 @@ use sandservo_controller::policy::{
 use sandservo_controller::vision::{Vision, Workspace};
 use sandservo_scenes::{ActionKind, Protocol, PushStrategy};
 
-fn frames() -> (Vision, sandservo_controller::vision::Frame, sandservo_controller::vision::Frame)
-{
+fn frames() -> (
+    Vision,
+    sandservo_controller::vision::Frame,
+    sandservo_controller::vision::Frame,
+) {
     let vision = Vision::new(params(), Workspace::whole_image()).expect("valid");
     let mut current = sand_left(SAND_EDGE_U);
     draw_tool(&mut current, HOME_PX);
@@ -56,7 +61,10 @@ fn schedule_follows_the_protocol() {
 fn automatic_selection_switches_with_alpha() {
     let (vision, cur, des) = frames();
     let terms = auto_terms(&vision, &cur, &des, 1.0).expect("terms");
-    assert!(terms.push_term_px > 0.0 && terms.tap_term > 0.0, "{terms:?}");
+    assert!(
+        terms.push_term_px > 0.0 && terms.tap_term > 0.0,
+        "{terms:?}"
+    );
     let ratio = terms.push_term_px / terms.tap_term;
     let ctx = SelectionContext {
         k: 1,

@@ -1,6 +1,8 @@
 //! On synthetic contours, the maximum strategy pushes between the farthest matched pair (ties
 //! broken by the seed, reproducibly), the average strategy between the centroids, orientations
 //! follow the push or the contour normals, and `learned` without a model is a clear error.
+// Pixels, seeds and errors are compared exactly on purpose: determinism and known answers.
+#![allow(clippy::float_cmp)]
 
 use sandservo_controller::error::ControllerError;
 use sandservo_controller::params::PolicyParams;
@@ -72,8 +74,18 @@ fn maximum_ties_are_broken_by_the_seed() {
     }
     // A tolerance turns near-ties into ties.
     let (c, n) = contours([20.0, 19.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-    assert_eq!(farthest_pair(&c, &n, 0.0, &mut seeded_rng(0)).expect("ok").ties, 1);
-    assert_eq!(farthest_pair(&c, &n, 0.6, &mut seeded_rng(0)).expect("ok").ties, 2);
+    assert_eq!(
+        farthest_pair(&c, &n, 0.0, &mut seeded_rng(0))
+            .expect("ok")
+            .ties,
+        1
+    );
+    assert_eq!(
+        farthest_pair(&c, &n, 0.6, &mut seeded_rng(0))
+            .expect("ok")
+            .ties,
+        2
+    );
 }
 
 #[test]
@@ -130,7 +142,12 @@ fn orientation_follows_the_push_or_the_normals() {
         ..PolicyParams::default()
     };
     let choice = PushPolicy::new(normals)
-        .strategy_push(PushStrategy::Average, features(&c, &n), 1, &mut seeded_rng(0))
+        .strategy_push(
+            PushStrategy::Average,
+            features(&c, &n),
+            1,
+            &mut seeded_rng(0),
+        )
         .expect("push");
     let Action::Push {
         theta_rad: Some((a, _)),
@@ -139,7 +156,10 @@ fn orientation_follows_the_push_or_the_normals() {
     else {
         panic!("an oriented push");
     };
-    assert!((a + std::f64::consts::FRAC_PI_2).abs() < 1e-9, "theta_k = {a}");
+    assert!(
+        (a + std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+        "theta_k = {a}"
+    );
 }
 
 struct FixedModel;
@@ -160,14 +180,24 @@ fn learned_needs_a_model() {
     let (c, n) = contours([5.0; 10]);
     let policy = PushPolicy::new(PolicyParams::default());
     let err = policy
-        .strategy_push(PushStrategy::Learned, features(&c, &n), 1, &mut seeded_rng(0))
+        .strategy_push(
+            PushStrategy::Learned,
+            features(&c, &n),
+            1,
+            &mut seeded_rng(0),
+        )
         .expect_err("no model");
     assert!(matches!(err, ControllerError::NoPushModel));
     assert!(err.to_string().contains("learned"));
     let with = PushPolicy::new(PolicyParams::default()).with_model(Box::new(FixedModel));
     assert!(with.has_model());
     let choice = with
-        .strategy_push(PushStrategy::Learned, features(&c, &n), 1, &mut seeded_rng(0))
+        .strategy_push(
+            PushStrategy::Learned,
+            features(&c, &n),
+            1,
+            &mut seeded_rng(0),
+        )
         .expect("model push");
     assert_eq!(
         choice.action,

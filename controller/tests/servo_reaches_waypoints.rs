@@ -1,5 +1,7 @@
 //! IBVS on a fake plant reaches every waypoint of a push and of a tap within the pixel and
 //! height thresholds, in the paper's order, and leaves the tool still at `H`.
+// Pixels, seeds and errors are compared exactly on purpose: determinism and known answers.
+#![allow(clippy::float_cmp)]
 
 mod loop_support;
 
@@ -19,7 +21,14 @@ fn executor(p: &Params) -> Executor {
 }
 
 fn plan(p: &Params, action: &Action) -> Plan {
-    plan_action(&p.servo, &Workspace::whole_image(), [640, 480], action).expect("plan")
+    plan_action(
+        &p.servo,
+        &Workspace::whole_image(),
+        [640, 480],
+        action,
+        None,
+    )
+    .expect("plan")
 }
 
 fn check_report(p: &Params, plan: &Plan, report: &ExecutionReport, plant: &FakePlant) {
@@ -105,7 +114,9 @@ fn tap_rises_goes_above_t_lowers_and_returns_home() {
         at_px: [150.0, 120.0],
     };
     let plan = plan(&p, &action);
-    let report = executor(&p).execute(&mut plant, &plan).expect("tap executes");
+    let report = executor(&p)
+        .execute(&mut plant, &plan)
+        .expect("tap executes");
     check_report(&p, &plan, &report, &plant);
     let down = report
         .legs

@@ -1,5 +1,7 @@
 //! When the tool disappears, the camera stops, or a measurement is NaN, the executor stops the
 //! arm (the last command is zero), never sends a non-finite command, and says why.
+// Pixels, seeds and errors are compared exactly on purpose: determinism and known answers.
+#![allow(clippy::float_cmp)]
 
 mod loop_support;
 
@@ -18,7 +20,13 @@ fn run_push(p: &Params, plant: &mut FakePlant) -> Result<(), ServoError> {
         end_px: [250.0, 200.0],
         theta_rad: None,
     };
-    let plan = plan_action(&p.servo, &Workspace::whole_image(), [640, 480], &action)?;
+    let plan = plan_action(
+        &p.servo,
+        &Workspace::whole_image(),
+        [640, 480],
+        &action,
+        None,
+    )?;
     Executor::new(p.servo.clone(), vision)
         .execute(plant, &plan)
         .map(|_| ())
@@ -58,12 +66,24 @@ fn hidden_tool_stops_the_arm_and_says_why() {
     // command was zero: the arm held still.
     // (The frame at t = 1 s itself may or may not show the tool, by rounding of the clock.)
     let hidden_frame_s = 1.0 + 1.0 / 30.0;
-    for c in plant.commands().iter().filter(|c| c.time_s > hidden_frame_s + 0.011) {
-        assert_eq!(c.command, VelocityCommand::ZERO, "moved while lost at {}", c.time_s);
+    for c in plant
+        .commands()
+        .iter()
+        .filter(|c| c.time_s > hidden_frame_s + 0.011)
+    {
+        assert_eq!(
+            c.command,
+            VelocityCommand::ZERO,
+            "moved while lost at {}",
+            c.time_s
+        );
     }
     // It failed within the lost timeout (plus a frame and a tick) of the tool disappearing.
     let t_fail = plant.commands().last().expect("stop").time_s;
-    assert!(t_fail <= 1.0 + p.servo.tool_lost_timeout_s + 0.05, "failed at {t_fail}");
+    assert!(
+        t_fail <= 1.0 + p.servo.tool_lost_timeout_s + 0.05,
+        "failed at {t_fail}"
+    );
 }
 
 #[test]

@@ -2,6 +2,8 @@
 //! the relaxed rule at the first increase above 0.005, the target when `e_k <= ē`, the budget
 //! after `K` actions; the chosen rule stops the run unless `keep_going`, and every firing is
 //! reported.
+// Pixels, seeds and errors are compared exactly on purpose: determinism and known answers.
+#![allow(clippy::float_cmp)]
 
 use sandservo_controller::shaping::{StopRule, TerminationConfig, TerminationMonitor};
 use sandservo_scenes::TerminationRule;
@@ -52,7 +54,7 @@ fn relaxed_tolerates_small_increases() {
 }
 
 #[test]
-fn exactly_the_relaxed_increase_does_not_fire() {
+fn an_increase_below_the_relaxed_threshold_does_not_fire() {
     let mut m = TerminationMonitor::new(config(TerminationRule::Relaxed, 20, false));
     assert_eq!(run(&mut m, &[0.5, 0.5 + 0.004, 0.45]), None);
 }

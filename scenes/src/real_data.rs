@@ -9,11 +9,10 @@ pub const ENV_DIR: &str = "SANDSERVO_REAL_DATA";
 /// Environment variable that turns a missing real-data folder into a test failure (set by CI).
 pub const ENV_REQUIRE: &str = "SANDSERVO_REQUIRE_REAL_DATA";
 
-/// The real-data folder, if it exists.
+/// The real-data folder (absolute), if it exists.
 pub fn dir() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os(ENV_DIR) {
-        let p = PathBuf::from(p);
-        return p.is_dir().then_some(p);
+        return PathBuf::from(p).canonicalize().ok().filter(|p| p.is_dir());
     }
     let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     [
@@ -22,6 +21,7 @@ pub fn dir() -> Option<PathBuf> {
     ]
     .into_iter()
     .find(|p| p.is_dir())
+    .and_then(|p| p.canonicalize().ok())
 }
 
 /// For tests: the real-data folder, or `None` after printing a clear skip message.

@@ -13,8 +13,9 @@ use crate::view::{ToolBox, ToolPart};
 /// Geometry of the tool (the paper's custom 3D-printed poker).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ToolShape {
-    /// Half extents of the tip box `(x, y, z)` in the tool frame, metres. 20 x 26 mm seen from
-    /// above is the paper's 30 x 40 px contact footprint at 0.40 m.
+    /// Half extents of the tip box `(x, y, z)` in the tool frame, metres. 24 x 20 mm: seen
+    /// from the home height it is the real tip's ~50 x 40 px (`shared/real` annotations), at
+    /// the floor ~37 x 31 px, near the paper's 30 x 40 px contact footprint.
     pub tip_half_extents_m: [f64; 3],
     /// Handle half width and half thickness, metres.
     pub handle_half_section_m: [f64; 2],
@@ -27,7 +28,7 @@ pub struct ToolShape {
 impl Default for ToolShape {
     fn default() -> Self {
         Self {
-            tip_half_extents_m: [0.010, 0.013, 0.020],
+            tip_half_extents_m: [0.012, 0.010, 0.020],
             handle_half_section_m: [0.008, 0.005],
             handle_length_m: 0.12,
             handle_pitch_rad: 0.35,

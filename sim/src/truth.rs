@@ -109,6 +109,21 @@ impl Heightmap {
         Some((s / n).sqrt())
     }
 
+    /// Intersection over union of the occupancy masks (cells higher than `min_height_m`) of
+    /// two heightmaps of the same grid; `None` for different grids or two empty masks.
+    pub fn occupancy_iou(&self, other: &Heightmap, min_height_m: f64) -> Option<f64> {
+        if self.nx != other.nx || self.ny != other.ny {
+            return None;
+        }
+        let (mut inter, mut union) = (0usize, 0usize);
+        for (a, b) in self.height_m.iter().zip(&other.height_m) {
+            let (a, b) = (*a > min_height_m, *b > min_height_m);
+            inter += usize::from(a && b);
+            union += usize::from(a || b);
+        }
+        (union > 0).then(|| inter as f64 / union as f64)
+    }
+
     /// The top-down occupancy mask: cells where the sand is higher than `min_height_m`.
     pub fn occupancy(&self, min_height_m: f64) -> Vec<bool> {
         self.height_m.iter().map(|h| *h > min_height_m).collect()

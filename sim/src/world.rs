@@ -639,12 +639,12 @@ impl SandWorld {
                 });
             }
         }
-        for i in 0..n {
-            if want[i] != self.enabled[i] {
-                if let Some(c) = self.physics.colliders.get_mut(self.colliders[i]) {
-                    c.set_enabled(want[i]);
+        for ((&w, enabled), &handle) in want.iter().zip(&mut self.enabled).zip(&self.colliders) {
+            if w != *enabled {
+                if let Some(c) = self.physics.colliders.get_mut(handle) {
+                    c.set_enabled(w);
                 }
-                self.enabled[i] = want[i];
+                *enabled = w;
             }
         }
     }

@@ -64,8 +64,10 @@ impl std::fmt::Debug for SimPlant {
     }
 }
 
-fn sim(e: SimError) -> PlantError {
-    PlantError::Sim(e.to_string())
+impl From<SimError> for PlantError {
+    fn from(e: SimError) -> Self {
+        PlantError::Sim(e.to_string())
+    }
 }
 
 impl SimPlant {
@@ -95,7 +97,7 @@ impl SimPlant {
         scene: &sandservo_scenes::Scene,
         config: SimPlantConfig,
     ) -> Result<(SimPlant, image::RgbImage), PlantError> {
-        let home = home_position_m(scene).map_err(sim)?;
+        let home = home_position_m(scene)?;
         let Scenario {
             world,
             renderer,
@@ -187,7 +189,7 @@ impl Plant for SimPlant {
     }
 
     fn go_home(&mut self) -> Result<(), PlantError> {
-        self.world.place_tool(self.home_m, 0.0).map_err(sim)?;
+        self.world.place_tool(self.home_m, 0.0)?;
         self.frame = None;
         Ok(())
     }

@@ -115,7 +115,10 @@ pub fn distance_px(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// workspace does not contain it, moved to the nearest point of the workspace polygon's edges.
 pub fn clip_point_px(p: [f64; 2], workspace: &Workspace, size_px: [u32; 2]) -> [f64; 2] {
     let max = |n: u32| f64::from(n.max(1) - 1);
-    let p = [p[0].clamp(0.0, max(size_px[0])), p[1].clamp(0.0, max(size_px[1]))];
+    let p = [
+        p[0].clamp(0.0, max(size_px[0])),
+        p[1].clamp(0.0, max(size_px[1])),
+    ];
     if workspace.contains(p) {
         return p;
     }

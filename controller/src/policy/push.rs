@@ -239,9 +239,7 @@ impl PushPolicy {
                         reason: "no region of |I_k - I*| is large enough (nothing changed)".into(),
                     });
                 }
-                Err(
-                    e @ (ControllerError::NoBoundary { .. } | ControllerError::NoSand { .. }),
-                ) => {
+                Err(e @ (ControllerError::NoBoundary { .. } | ControllerError::NoSand { .. })) => {
                     last_reason = e.to_string();
                     continue;
                 }
@@ -281,8 +279,8 @@ impl PushPolicy {
             PushStrategy::Max => {
                 let f = farthest_pair(current, near, self.params.max_tie_tolerance_px, rng)?;
                 let toward = [f.end_px[0] - f.start_px[0], f.end_px[1] - f.start_px[1]];
-                let normals = normal_rad(current, f.index, toward)
-                    .zip(normal_rad(near, f.index, toward));
+                let normals =
+                    normal_rad(current, f.index, toward).zip(normal_rad(near, f.index, toward));
                 (f.start_px, f.end_px, Some(f), normals)
             }
             PushStrategy::Average => {

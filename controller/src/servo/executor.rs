@@ -347,13 +347,9 @@ impl Executor {
                         law::z_velocity(height_m, z, p.speed_z_m_per_s).unwrap_or(f64::NAN);
                 }
                 if let (Some(goal), Some(y), false) = (yaw_goal, yaw_rad, yaw_done) {
-                    command.wz_rad_per_s = law::yaw_rate(
-                        y,
-                        goal,
-                        p.yaw_rate_rad_per_s,
-                        p.half_turn_symmetric_tool,
-                    )
-                    .unwrap_or(f64::NAN);
+                    command.wz_rad_per_s =
+                        law::yaw_rate(y, goal, p.yaw_rate_rad_per_s, p.half_turn_symmetric_tool)
+                            .unwrap_or(f64::NAN);
                 }
             }
             if !command.is_finite() {

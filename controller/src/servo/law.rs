@@ -110,7 +110,10 @@ pub fn xy_velocity(
     if norm == 0.0 {
         return Some([0.0, 0.0]);
     }
-    Some([speed_m_per_s * base[0] / norm, speed_m_per_s * base[1] / norm])
+    Some([
+        speed_m_per_s * base[0] / norm,
+        speed_m_per_s * base[1] / norm,
+    ])
 }
 
 /// Eq. 18: `v_z = v̄_z sign(z* - z)`, m/s (zero when `z = z*`); `None` when not finite.

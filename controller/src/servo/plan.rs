@@ -10,11 +10,14 @@
 //!   to their pixel (perspective moves the tool's image as it descends).
 //!
 //! `B`, the approach waypoint, is on `S`'s row on the side away from the sand (Sect. 7.3).
-//! Pushes go from the current contour into the sand (towards `x^P⋆`), so "away from the sand"
-//! is against the push: `u_B = u_S - sign(u_E - u_S) · approach_distance_px`. When the push
-//! runs mostly along `v` (`|Δv| > |Δu|`), the row alone cannot say which side is away, and `B`
-//! is taken straight behind the push, `B = S - d · normalise(E - S)`. A push of zero length
-//! approaches from the side of `H`. `B` is clipped into the workspace and the image.
+//! Which side that is comes from the image `I_k` when the caller gives its sand mask
+//! ([`free_side_u`]: the side of `S`'s row with less sand next to `S`), so that `B` never lies
+//! inside the sand even when the near contour asks for a push outwards. Without a mask, a push
+//! is assumed to go from the current contour into the sand, so "away from the sand" is against
+//! the push: `u_B = u_S - sign(u_E - u_S) · approach_distance_px`; and when such a push runs
+//! mostly along `v` (`|Δv| > |Δu|`), `B` is taken straight behind it,
+//! `B = S - d · normalise(E - S)`. A push of zero length approaches from the side of `H`. `B`
+//! is clipped into the workspace and the image.
 
 use std::fmt;
 
@@ -144,13 +147,20 @@ pub fn plan_action(
     workspace: &Workspace,
     size_px: [u32; 2],
     action: &Action,
+    sand_mask: Option<&image::GrayImage>,
 ) -> Result<Plan, ServoError> {
     match *action {
         Action::Push {
             start_px,
             end_px,
             theta_rad,
-        } => push_plan(params, workspace, size_px, start_px, end_px, theta_rad),
+        } => {
+            let free_side =
+                sand_mask.and_then(|m| free_side_u(m, start_px, params.approach_distance_px));
+            push_plan(
+                params, workspace, size_px, start_px, end_px, theta_rad, free_side,
+            )
+        }
         Action::Tap { at_px } => tap_plan(params, at_px),
     }
 }
@@ -164,9 +174,42 @@ pub fn base_yaw_rad(params: &ServoParams, theta_image_rad: f64) -> f64 {
     b[1].atan2(b[0]) + params.yaw_offset_rad
 }
 
-/// The approach waypoint `B` (module doc), before clipping.
-pub fn approach_px(params: &ServoParams, start_px: [f64; 2], end_px: [f64; 2]) -> [f64; 2] {
+/// The side (`-1`: towards smaller `u`, `+1`: larger `u`) of `S`'s row with less sand within
+/// `reach_px` of `S` in `sand_mask` (non-zero = sand); `None` when both sides hold as much.
+pub fn free_side_u(sand_mask: &image::GrayImage, start_px: [f64; 2], reach_px: f64) -> Option<f64> {
+    let (w, h) = sand_mask.dimensions();
+    if w == 0 || h == 0 || !start_px.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let v = (start_px[1].round().max(0.0) as u32).min(h - 1);
+    let u0 = start_px[0].round();
+    let count = |sign: f64| {
+        (1..=reach_px.max(1.0) as i64)
+            .map(|k| u0 + sign * k as f64)
+            .filter(|u| *u >= 0.0 && *u < f64::from(w))
+            .filter(|u| sand_mask.get_pixel(*u as u32, v)[0] > 0)
+            .count()
+    };
+    let (left, right) = (count(-1.0), count(1.0));
+    match left.cmp(&right) {
+        std::cmp::Ordering::Less => Some(-1.0),
+        std::cmp::Ordering::Greater => Some(1.0),
+        std::cmp::Ordering::Equal => None,
+    }
+}
+
+/// The approach waypoint `B` (module doc), before clipping; `free_side` is [`free_side_u`] of
+/// the current image when known.
+pub fn approach_px(
+    params: &ServoParams,
+    start_px: [f64; 2],
+    end_px: [f64; 2],
+    free_side: Option<f64>,
+) -> [f64; 2] {
     let d = params.approach_distance_px;
+    if let Some(side) = free_side {
+        return [start_px[0] + side.signum() * d, start_px[1]];
+    }
     let (du, dv) = (end_px[0] - start_px[0], end_px[1] - start_px[1]);
     let len = distance_px(start_px, end_px);
     if len > 0.0 && dv.abs() > du.abs() {
@@ -190,10 +233,15 @@ fn push_plan(
     start_px: [f64; 2],
     end_px: [f64; 2],
     theta_rad: Option<(f64, f64)>,
+    free_side: Option<f64>,
 ) -> Result<Plan, ServoError> {
     check_finite_px("push start S", start_px)?;
     check_finite_px("push end E", end_px)?;
-    let b = clip_point_px(approach_px(params, start_px, end_px), workspace, size_px);
+    let b = clip_point_px(
+        approach_px(params, start_px, end_px, free_side),
+        workspace,
+        size_px,
+    );
     let (yaw_start, yaw_end) = match theta_rad {
         Some((a, e)) if a.is_finite() && e.is_finite() => (
             YawTarget::Base {
@@ -283,13 +331,33 @@ mod tests {
     use super::*;
 
     #[test]
+    fn approach_takes_the_side_of_the_row_without_sand() {
+        let p = ServoParams::default();
+        // Sand on the right of u = 200 on every row.
+        let mask = image::GrayImage::from_fn(400, 300, |u, _| {
+            image::Luma([if u > 200 { 255 } else { 0 }])
+        });
+        assert_eq!(free_side_u(&mask, [200.0, 150.0], 40.0), Some(-1.0));
+        // Even for a push outwards (towards -u), B stays out of the sand.
+        let b = approach_px(
+            &p,
+            [200.0, 150.0],
+            [160.0, 150.0],
+            free_side_u(&mask, [200.0, 150.0], 40.0),
+        );
+        assert!(b[0] < 200.0 && (b[1] - 150.0).abs() < 1e-12, "{b:?}");
+        let empty = image::GrayImage::new(400, 300);
+        assert_eq!(free_side_u(&empty, [200.0, 150.0], 40.0), None);
+    }
+
+    #[test]
     fn approach_is_on_the_start_row_away_from_the_push() {
         let p = ServoParams::default();
         // Sand on the left, push towards -u: B is to the right of S, on its row.
-        let b = approach_px(&p, [200.0, 150.0], [160.0, 140.0]);
+        let b = approach_px(&p, [200.0, 150.0], [160.0, 140.0], None);
         assert!((b[0] - 240.0).abs() < 1e-12 && (b[1] - 150.0).abs() < 1e-12);
         // Mostly along v: straight behind the push.
-        let b = approach_px(&p, [200.0, 150.0], [200.0, 100.0]);
+        let b = approach_px(&p, [200.0, 150.0], [200.0, 100.0], None);
         assert!((b[0] - 200.0).abs() < 1e-12 && (b[1] - 190.0).abs() < 1e-12);
     }
 
@@ -301,7 +369,7 @@ mod tests {
             end_px: [160.0, 150.0],
             theta_rad: None,
         };
-        let plan = plan_action(&p, &Workspace::whole_image(), [640, 480], &a).expect("plan");
+        let plan = plan_action(&p, &Workspace::whole_image(), [640, 480], &a, None).expect("plan");
         let names: Vec<LegName> = plan.legs.iter().map(|l| l.name).collect();
         assert_eq!(
             names,

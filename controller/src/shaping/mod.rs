@@ -33,9 +33,9 @@ use crate::error::{ControllerError, Result};
 use crate::params::Params;
 use crate::plant::{CameraFrame, Plant};
 use crate::policy::{
-    ActionSelector, AutoSelector, Choice, InteractiveSelector, Operator, Orientation,
-    PushModel, PushOutcome, PushPolicy, ScheduleSelector, SelectionContext, TapOutcome,
-    TerminalOperator, decide_tap,
+    ActionSelector, AutoSelector, Choice, InteractiveSelector, Operator, Orientation, PushModel,
+    PushOutcome, PushPolicy, ScheduleSelector, SelectionContext, TapOutcome, TerminalOperator,
+    decide_tap,
 };
 use crate::servo::{Executor, LegName, ServoError, home_plan, plan_action};
 use crate::vision::{Frame, Vision, Workspace};
@@ -43,8 +43,8 @@ use crate::{SeededRng, seeded_rng};
 use sandservo_scenes::{ActionKind, Protocol, PushStrategy, Scene, Selection, TerminationRule};
 
 pub use record::{
-    ActionRecord, Event, EventKind, FolderRecorder, IterationRecord, MemoryRecorder,
-    NullRecorder, PushRecord, Recorder, RunSummary, Termination, WallTimes,
+    ActionRecord, Event, EventKind, FolderRecorder, IterationRecord, MemoryRecorder, NullRecorder,
+    PushRecord, Recorder, RunSummary, Termination, WallTimes,
 };
 pub use termination::{RuleFiring, StopRule, TerminationConfig, TerminationMonitor};
 
@@ -467,14 +467,7 @@ impl Shaper {
             frame.image,
         ));
         let now_s = plant.now_s();
-        state.emit(
-            now_s,
-            EventKind::Observed {
-                k,
-                error,
-                tool_px,
-            },
-        )?;
+        state.emit(now_s, EventKind::Observed { k, error, tool_px })?;
         let fired_before = state.monitor.fired().len();
         let stop = state.monitor.observe(error);
         let new_firings: Vec<RuleFiring> = state.monitor.fired()[fired_before..].to_vec();
@@ -516,10 +509,7 @@ impl Shaper {
             learned_available: self.push.has_model(),
         };
         let selected = self.selector.select(&ctx)?;
-        state.emit(
-            now_s,
-            EventKind::Selected { k, selected },
-        )?;
+        state.emit(now_s, EventKind::Selected { k, selected })?;
         let (action, strategy, push_record, tap_target) = match selected.choice {
             Choice::Stop => {
                 if let Some((rec, _)) = state.current.as_mut() {
@@ -565,6 +555,7 @@ impl Shaper {
             self.vision.workspace(),
             size_px,
             &executed,
+            Some(current.sand_mask()),
         )?;
         let action_record = ActionRecord {
             k,

@@ -6,8 +6,8 @@
 use image::{Rgb, RgbImage};
 use sandservo_controller::Params;
 use sandservo_controller::plant::fake::{FakePlant, FakePlantConfig, TOOL_RGB};
-use sandservo_controller::shaping::{RunConfig, TerminationConfig};
 use sandservo_controller::policy::Orientation;
+use sandservo_controller::shaping::{RunConfig, TerminationConfig};
 use sandservo_scenes::{ActionKind, PushStrategy, Selection, TerminationRule};
 
 /// Floor: H ~99, S ~145, V ~52 (OpenCV HSV), as on the real images.

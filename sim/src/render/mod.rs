@@ -13,8 +13,9 @@
 //! and exposure / white-balance jitter.
 //!
 //! ```text
-//! box changed?   [box + table -> geometry G-buffer]
-//! sand changed?  CPU splat -> upload -> [relief terms, 1/8 res] -> [shade] -> static layer
+//! box changed?   [box + table -> geometry G-buffer] -> its depth read back to the CPU
+//! sand changed?  CPU splat, merged with that depth -> upload -> [relief, 1/8 res] -> [shade]
+//!                -> static layer
 //! every frame:   copy static layer -> [tool] -> ([camera effects]) -> copy -> map -> RGB8 + depth
 //! ```
 //!

@@ -11,7 +11,7 @@ const EFFECTS_WGSL: &str = include_str!("shaders/effects.wgsl");
 
 /// Rasterised geometry's albedo and world normal (`xyz * 0.5 + 0.5`).
 pub(crate) const GEO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-/// Z-depth in metres (grains, geometry, static layer and output).
+/// Z-depth in metres (surface, geometry, output).
 pub(crate) const DEPTH_M_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 /// Lit colours (static layer and output), camera output space.
 pub(crate) const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -19,14 +19,13 @@ pub(crate) const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8
 pub(crate) const ZBUF_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The splatted grains' packed normal, occlusion and albedo.
 pub(crate) const GRAIN_PACKED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-/// The quarter-resolution relief terms (occlusion, shadow, slope u, slope v): filterable.
+/// The reduced-resolution relief terms (occlusion, shadow, slope u, slope v): filterable.
 pub(crate) const RELIEF_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 /// Full-resolution pixels per relief texel, along each axis.
 pub(crate) const RELIEF_STEP_PX: u32 = 8;
 
 pub(crate) struct Pipelines {
     pub globals_layout: wgpu::BindGroupLayout,
-    pub relief_layout: wgpu::BindGroupLayout,
     pub shade_layout: wgpu::BindGroupLayout,
     pub one_texture_layout: wgpu::BindGroupLayout,
     pub geometry: wgpu::RenderPipeline,
@@ -149,22 +148,15 @@ impl Pipelines {
             }],
             "globals",
         );
-        let relief_layout = layout_of(
-            device,
-            &[unfiltered(0), unfiltered(1)],
-            "grain + geometry depth",
-        );
         let shade_layout = layout_of(
             device,
             &[
                 unfiltered(0),
                 unfiltered(1),
                 unfiltered(2),
-                unfiltered(3),
-                unfiltered(4),
-                // The relief texture is sampled bilinearly from a quarter resolution.
+                // The relief texture is sampled bilinearly from an eighth of the resolution.
                 wgpu::BindGroupLayoutEntry {
-                    binding: 5,
+                    binding: 3,
                     visibility: wgpu::ShaderStages::FRAGMENT,
                     ty: wgpu::BindingType::Texture {
                         sample_type: wgpu::TextureSampleType::Float { filterable: true },
@@ -174,7 +166,7 @@ impl Pipelines {
                     count: None,
                 },
                 wgpu::BindGroupLayoutEntry {
-                    binding: 6,
+                    binding: 4,
                     visibility: wgpu::ShaderStages::FRAGMENT,
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
                     count: None,
@@ -192,7 +184,6 @@ impl Pipelines {
             })
         };
         let globals_only = layout("globals", &[&globals_layout]);
-        let relief_pl = layout("relief", &[&globals_layout, &relief_layout]);
         let shade_pl = layout("shade", &[&globals_layout, &shade_layout]);
         let one_texture_pl = layout(
             "globals + one texture",
@@ -223,7 +214,7 @@ impl Pipelines {
                 PipelineSpec {
                     label: "relief",
                     module: &relief,
-                    layout: &relief_pl,
+                    layout: &one_texture_pl,
                     vertex_entry: "vs_fullscreen",
                     with_vertices: false,
                     fragment_entry: "fs_relief",
@@ -240,7 +231,7 @@ impl Pipelines {
                     vertex_entry: "vs_fullscreen",
                     with_vertices: false,
                     fragment_entry: "fs_shade",
-                    targets: &out_targets,
+                    targets: &[COLOUR_FORMAT],
                     depth: None,
                 },
             ),
@@ -271,7 +262,6 @@ impl Pipelines {
                 },
             ),
             globals_layout,
-            relief_layout,
             shade_layout,
             one_texture_layout,
         }

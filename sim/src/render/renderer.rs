@@ -178,7 +178,8 @@ pub struct Renderer {
     globals: Globals,
     globals_buffer: wgpu::Buffer,
     globals_group: wgpu::BindGroup,
-    grain_depth: Target,
+    /// Z-depth of the surface (nearest of grains and box), uploaded from the CPU.
+    surface_depth: Target,
     grain_packed: Target,
     geo_albedo: Target,
     geo_normal: Target,
@@ -186,7 +187,6 @@ pub struct Renderer {
     zbuf: Target,
     relief: Target,
     static_colour: Target,
-    static_depth: Target,
     out_colour: Target,
     out_depth: Target,
     fx_colour: Target,
@@ -206,6 +206,8 @@ pub struct Renderer {
     has_static: bool,
     /// The sandbox whose box and table are in the geometry G-buffer.
     geometry_for: Option<SandboxView>,
+    /// The geometry G-buffer's depth on the CPU, merged with the grains by the splat.
+    geo_depth_cpu: Vec<f32>,
     frame_index: u64,
     stats: RenderStats,
 }
@@ -258,7 +260,13 @@ impl Renderer {
             U::COPY_SRC,
             U::COPY_DST,
         );
-        let grain_depth = target(device, size, pl::DEPTH_M_FORMAT, tb | dst, "grain depth");
+        let surface_depth = target(
+            device,
+            size,
+            pl::DEPTH_M_FORMAT,
+            tb | dst | src,
+            "surface depth",
+        );
         let grain_packed = target(
             device,
             size,
@@ -268,7 +276,7 @@ impl Renderer {
         );
         let geo_albedo = target(device, size, pl::GEO_FORMAT, rt | tb, "geometry albedo");
         let geo_normal = target(device, size, pl::GEO_FORMAT, rt | tb, "geometry normal");
-        let geo_depth = target(device, size, pl::DEPTH_M_FORMAT, rt | tb, "geometry depth");
+        let geo_depth = target(device, size, pl::DEPTH_M_FORMAT, rt | src, "geometry depth");
         let zbuf = target(device, size, pl::ZBUF_FORMAT, rt, "depth buffer");
         let relief_size = wgpu::Extent3d {
             width: w.div_ceil(pl::RELIEF_STEP_PX),
@@ -277,13 +285,6 @@ impl Renderer {
         };
         let relief = target(device, relief_size, pl::RELIEF_FORMAT, rt | tb, "relief");
         let static_colour = target(device, size, pl::COLOUR_FORMAT, rt | src, "static colour");
-        let static_depth = target(
-            device,
-            size,
-            pl::DEPTH_M_FORMAT,
-            rt | tb | src,
-            "static depth",
-        );
         let out_colour = target(
             device,
             size,
@@ -337,19 +338,17 @@ impl Renderer {
         });
         let relief_group = bind(
             device,
-            &pipelines.relief_layout,
-            &[Bound::View(&grain_depth.view), Bound::View(&geo_depth.view)],
-            "relief inputs",
+            &pipelines.one_texture_layout,
+            &[Bound::View(&surface_depth.view)],
+            "surface depth (relief)",
         );
         let shade_group = bind(
             device,
             &pipelines.shade_layout,
             &[
-                Bound::View(&grain_depth.view),
                 Bound::View(&grain_packed.view),
                 Bound::View(&geo_albedo.view),
                 Bound::View(&geo_normal.view),
-                Bound::View(&geo_depth.view),
                 Bound::View(&relief.view),
                 Bound::Sampler(&sampler),
             ],
@@ -358,8 +357,8 @@ impl Renderer {
         let tool_group = bind(
             device,
             &pipelines.one_texture_layout,
-            &[Bound::View(&static_depth.view)],
-            "static depth",
+            &[Bound::View(&surface_depth.view)],
+            "surface depth (tool)",
         );
         let effects_group = bind(
             device,
@@ -388,7 +387,7 @@ impl Renderer {
             globals,
             globals_buffer,
             globals_group,
-            grain_depth,
+            surface_depth,
             grain_packed,
             geo_albedo,
             geo_normal,
@@ -396,7 +395,6 @@ impl Renderer {
             zbuf,
             relief,
             static_colour,
-            static_depth,
             out_colour,
             out_depth,
             fx_colour,
@@ -415,6 +413,7 @@ impl Renderer {
             cached: SandKey::default(),
             has_static: false,
             geometry_for: None,
+            geo_depth_cpu: Vec::new(),
             frame_index: 0,
             stats: RenderStats::default(),
             gpu,
@@ -529,6 +528,9 @@ impl Renderer {
         let sand_rendered = !self.has_static || !self.cached.matches(view);
         // The box and table change far more rarely than the sand: their G-buffer is kept.
         let geometry_changed = self.geometry_for != Some(view.sandbox);
+        if geometry_changed {
+            self.render_geometry(&view.sandbox)?;
+        }
         let mut splat_ms = 0.0;
         if sand_rendered {
             let t = std::time::Instant::now();
@@ -539,21 +541,13 @@ impl Renderer {
                     cull_depth_radii: self.config.cull_depth_radii,
                     radius_scale: self.config.appearance.grain_radius_scale,
                 },
+                &self.geo_depth_cpu,
                 &mut self.layer,
                 &mut self.scratch,
             );
             splat_ms = t.elapsed().as_secs_f32() * 1e3;
             self.upload_grain_layer();
             self.globals.occlusion[2] = view.grains.radius_m.max(1e-4);
-        }
-        if geometry_changed {
-            let table_half_size_m = self.globals.image[3];
-            let mesh =
-                geometry::sandbox_mesh(&view.sandbox, &self.config.appearance, table_half_size_m);
-            self.gpu
-                .queue
-                .write_buffer(&self.static_vertices, 0, bytemuck::cast_slice(&mesh));
-            self.geometry_for = Some(view.sandbox);
         }
         let effects = self.config.effects.any();
         self.set_frame_effects();
@@ -570,10 +564,7 @@ impl Renderer {
                 label: Some("frame"),
             });
         if sand_rendered {
-            // Stage 0 (box and table) only when the sandbox changed; 1 and 2 (relief, light)
-            // whenever the sand did.
-            let stages = if geometry_changed { 0..3 } else { 1..3 };
-            self.encode_static(&mut encoder, stages);
+            self.encode_static(&mut encoder);
         }
         self.encode_frame(&mut encoder, effects);
         // Copy both outputs into mappable buffers in the same submission.
@@ -649,7 +640,7 @@ impl Renderer {
         };
         for (texture, bytes) in [
             (
-                &self.grain_depth.texture,
+                &self.surface_depth.texture,
                 bytemuck::cast_slice::<f32, u8>(&self.layer.depth_m),
             ),
             (
@@ -719,42 +710,80 @@ impl Renderer {
         }
     }
 
-    fn encode_static(&self, encoder: &mut wgpu::CommandEncoder, stages: std::ops::Range<usize>) {
-        let far = f64::from(self.globals.image[3]);
-        if stages.contains(&0) {
-            // The box and table into the geometry G-buffer.
-            let far_colour = wgpu::Color {
-                r: far,
-                g: far,
-                b: far,
-                a: far,
-            };
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+    /// Rasterises the box and table into the geometry G-buffer and reads its depth back: the
+    /// splat merges it with the grains' on the CPU, so the relief and lighting passes read one
+    /// surface depth. Runs only when the sandbox changes.
+    fn render_geometry(&mut self, sandbox: &SandboxView) -> Result<(), RenderError> {
+        let table_half_size_m = self.globals.image[3];
+        let mesh = geometry::sandbox_mesh(sandbox, &self.config.appearance, table_half_size_m);
+        let queue = &self.gpu.queue;
+        queue.write_buffer(&self.static_vertices, 0, bytemuck::cast_slice(&mesh));
+        queue.write_buffer(&self.globals_buffer, 0, bytemuck::bytes_of(&self.globals));
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("geometry"),
-                color_attachments: &[
-                    attach(&self.geo_albedo.view, Some(wgpu::Color::TRANSPARENT)),
-                    attach(
-                        &self.geo_normal.view,
-                        Some(wgpu::Color {
-                            r: 0.5,
-                            g: 0.5,
-                            b: 1.0,
-                            a: 1.0,
-                        }),
-                    ),
-                    attach(&self.geo_depth.view, Some(far_colour)),
-                ],
-                depth_stencil_attachment: Some(self.zbuf_attachment()),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
             });
-            pass.set_bind_group(0, &self.globals_group, &[]);
-            pass.set_pipeline(&self.pipelines.geometry);
-            pass.set_vertex_buffer(0, self.static_vertices.slice(..));
-            pass.draw(0..STATIC_VERTICES as u32, 0..1);
-        }
-        // Full-screen passes: the relief terms at a quarter resolution, then the lighting.
+        let far = f64::from(self.globals.image[3]);
+        // The box and table into the geometry G-buffer (cleared to "far" where nothing is).
+        let far_colour = wgpu::Color {
+            r: far,
+            g: far,
+            b: far,
+            a: far,
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("geometry pass"),
+            color_attachments: &[
+                attach(&self.geo_albedo.view, Some(wgpu::Color::TRANSPARENT)),
+                attach(
+                    &self.geo_normal.view,
+                    Some(wgpu::Color {
+                        r: 0.5,
+                        g: 0.5,
+                        b: 1.0,
+                        a: 1.0,
+                    }),
+                ),
+                attach(&self.geo_depth.view, Some(far_colour)),
+            ],
+            depth_stencil_attachment: Some(self.zbuf_attachment()),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &self.globals_group, &[]);
+        pass.set_pipeline(&self.pipelines.geometry);
+        pass.set_vertex_buffer(0, self.static_vertices.slice(..));
+        pass.draw(0..STATIC_VERTICES as u32, 0..1);
+        // The pass must end before the encoder records the copy.
+        drop(pass);
+        self.depth_readback
+            .copy_from(&mut encoder, &self.geo_depth.texture);
+        let submission = self.gpu.queue.submit([encoder.finish()]);
+        let w = self.camera.width_px() as usize;
+        let mut depth = vec![0.0f32; w * self.camera.height_px() as usize];
+        readback::read_all(
+            &self.gpu.device,
+            submission,
+            &[&self.depth_readback],
+            |_, j, row| {
+                for (d, s) in depth[j * w..(j + 1) * w]
+                    .iter_mut()
+                    .zip(row.chunks_exact(4))
+                {
+                    *d = f32::from_le_bytes([s[0], s[1], s[2], s[3]]);
+                }
+            },
+        )?;
+        self.geo_depth_cpu = depth;
+        self.geometry_for = Some(*sandbox);
+        Ok(())
+    }
+
+    fn encode_static(&self, encoder: &mut wgpu::CommandEncoder) {
+        // Full-screen passes: the relief terms at an eighth of the resolution, then the light.
         for (label, pipeline, group, targets) in [
             (
                 "relief",
@@ -766,17 +795,9 @@ impl Renderer {
                 "shade",
                 &self.pipelines.shade,
                 &self.shade_group,
-                vec![
-                    attach(&self.static_colour.view, None),
-                    attach(&self.static_depth.view, None),
-                ],
+                vec![attach(&self.static_colour.view, None)],
             ),
-        ]
-        .into_iter()
-        .enumerate()
-        .filter(|(i, _)| stages.contains(&(i + 1)))
-        .map(|(_, x)| x)
-        {
+        ] {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some(label),
                 color_attachments: &targets,
@@ -808,10 +829,10 @@ impl Renderer {
         // The cached static layer is the frame's background: a plain copy, no shader.
         let size = self.static_colour.texture.size();
         encoder.copy_texture_to_texture(whole(&self.static_colour), whole(&self.out_colour), size);
-        encoder.copy_texture_to_texture(whole(&self.static_depth), whole(&self.out_depth), size);
+        encoder.copy_texture_to_texture(whole(&self.surface_depth), whole(&self.out_depth), size);
         if !self.tool_mesh.is_empty() {
             // The tool over it, hidden where the static layer is nearer (tested in the shader
-            // against the static depth; the depth buffer sorts the tool's own boxes).
+            // against the surface depth; the depth buffer sorts the tool's own boxes).
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("tool"),
                 color_attachments: &[

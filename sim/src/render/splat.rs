@@ -78,14 +78,15 @@ impl SplatCamera {
     }
 }
 
-/// The splatted grain layer: one entry per pixel, row-major.
+/// The splatted grain layer merged with the box and table: one entry per pixel, row-major.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct GrainLayer {
-    /// Z-depth of the nearest grain, metres ([`EMPTY_DEPTH_M`] where none).
+    /// Z-depth of the surface seen (the nearest grain, or the box and table), metres
+    /// ([`EMPTY_DEPTH_M`] where nothing is).
     pub depth_m: Vec<f32>,
     /// RGBA8 little-endian: world normal `x, y` as `n * 0.5 + 0.5` (`z >= 0` is implied: the
     /// camera sees only surfaces facing up), occlusion by the neighbouring grains `0..1`,
-    /// albedo `/ 2`.
+    /// albedo `/ 2` (at least 1/255: alpha 0 means the pixel is not a grain's).
     pub packed: Vec<u32>,
     /// Grains drawn after culling (for statistics).
     pub drawn: usize,
@@ -119,11 +120,13 @@ pub(crate) struct SplatParams {
     pub radius_scale: f32,
 }
 
-/// Splats `grains` into `out` (resized to the image).
+/// Splats `grains` into `out` (resized to the image), in front of `background_depth_m` (the
+/// rasterised box and table, row-major; ignored unless it has one entry per pixel).
 pub(crate) fn splat(
     cam: &SplatCamera,
     grains: &GrainsView<'_>,
     params: SplatParams,
+    background_depth_m: &[f32],
     out: &mut GrainLayer,
     scratch: &mut SplatScratch,
 ) {
@@ -139,6 +142,7 @@ pub(crate) fn splat(
     let r = r_phys * params.radius_scale;
     let n = grains.centers_m.len();
     if n == 0 || r.is_nan() || r <= 0.0 {
+        merge_background(out, background_depth_m);
         return;
     }
 
@@ -250,7 +254,8 @@ pub(crate) fn splat(
                 let mm = m[0] * m[0] + m[1] * m[1] + m[2] * m[2] - r2;
                 let nearest = m[2] - r;
                 let [u0, u1, v0, v1] = bbox[k].map(usize::from);
-                let albedo = (grains.albedo[k] * 127.5).clamp(0.0, 255.0) as u32;
+                // Alpha 0 marks "no grain here" for the shader: a black grain keeps 1.
+                let albedo = (grains.albedo[k] * 127.5).clamp(1.0, 255.0) as u32;
                 for v in v0.max(row0)..=v1.min(row0 + rows - 1) {
                     let b = cam.ray_y[v];
                     let line = (v - row0) * w;
@@ -313,6 +318,25 @@ pub(crate) fn splat(
                 }
                 let q = (occ * 0.25 * 255.0 + 0.5) as u32;
                 *p |= q.min(255) << 16;
+            }
+        });
+    merge_background(out, background_depth_m);
+}
+
+/// Where the box or table is nearer than any grain, the surface is theirs: its depth, and no
+/// grain data (alpha 0).
+fn merge_background(out: &mut GrainLayer, background_depth_m: &[f32]) {
+    if background_depth_m.len() != out.depth_m.len() {
+        return;
+    }
+    out.depth_m
+        .par_iter_mut()
+        .zip(out.packed.par_iter_mut())
+        .zip(background_depth_m.par_iter())
+        .for_each(|((d, p), b)| {
+            if *b <= *d {
+                *d = *b;
+                *p = 0;
             }
         });
 }

@@ -1,17 +1,17 @@
-// Pass 2 (only when the static layer changes), at a quarter of the resolution in each axis:
+// Pass 2 (only when the static layer changes), at an eighth of the resolution in each axis:
 // the relief terms that vary over several grains. Per texel: occlusion by the surroundings
 // (grooves, footprints, the foot of piles and walls), the key light's cast shadow (a march
 // towards the light over the heightfield), and the slope of the surface (the shape of
 // piles). The optical axis is vertical, so the height of the surface seen at a pixel is the
 // camera height minus its z-depth. The shading pass samples this texture bilinearly.
 
-@group(1) @binding(0) var grain_depth: texture_2d<f32>;
-@group(1) @binding(1) var geo_depth: texture_2d<f32>;
+// The surface seen at each pixel (nearest of grains and box), merged by the splat.
+@group(1) @binding(0) var surface_depth: texture_2d<f32>;
 
 fn depth_at(px: vec2<i32>) -> f32 {
     let size = vec2<i32>(g.image.xy);
     let q = clamp(px, vec2<i32>(0), size - vec2<i32>(1));
-    return min(textureLoad(grain_depth, q, 0).x, textureLoad(geo_depth, q, 0).x);
+    return textureLoad(surface_depth, q, 0).x;
 }
 
 fn height_at(px: vec2<i32>) -> f32 {

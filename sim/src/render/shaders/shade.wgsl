@@ -1,28 +1,21 @@
-// Pass 3 (only when the static layer changes): light every pixel once. The nearer of the
-// splatted grain and the rasterised box/table is what the camera sees. Sand is shaded with
+// Pass 3 (only when the static layer changes): light every pixel once. The splat says
+// whether a grain or the rasterised box/table is what the camera sees. Sand is shaded with
 // the pile's slope (relief texture) tilted by the grain's own curvature, darkened in the gaps
 // between grains (occlusion by the neighbours, from the splat, plus the grain's rim);
 // everything gets the oblique key light with cast shadows, ambient light darkened by the
 // surroundings, and lens vignetting.
 
-@group(1) @binding(0) var grain_depth: texture_2d<f32>;
-@group(1) @binding(1) var grain_packed: texture_2d<f32>;
-@group(1) @binding(2) var geo_albedo: texture_2d<f32>;
-@group(1) @binding(3) var geo_normal: texture_2d<f32>;
-@group(1) @binding(4) var geo_depth: texture_2d<f32>;
-@group(1) @binding(5) var relief_tex: texture_2d<f32>;
-@group(1) @binding(6) var relief_sampler: sampler;
-
-struct ShadeOut {
-    @location(0) colour: vec4<f32>,
-    @location(1) depth_m: f32,
-};
+@group(1) @binding(0) var grain_packed: texture_2d<f32>;
+@group(1) @binding(1) var geo_albedo: texture_2d<f32>;
+@group(1) @binding(2) var geo_normal: texture_2d<f32>;
+@group(1) @binding(3) var relief_tex: texture_2d<f32>;
+@group(1) @binding(4) var relief_sampler: sampler;
 
 @fragment
-fn fs_shade(@builtin(position) frag: vec4<f32>) -> ShadeOut {
+fn fs_shade(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let px = pixel_index(frag);
-    let dg = textureLoad(grain_depth, px, 0).x;
-    let dr = textureLoad(geo_depth, px, 0).x;
+    // Alpha 0: no grain here (the splat merged the box and table in front).
+    let p = textureLoad(grain_packed, px, 0);
     // Relief texel centres sit at the centres of their blocks: sample at the same place in
     // normalised coordinates.
     let uv = frag.xy / (g.relief.xy * g.relief.z);
@@ -31,8 +24,7 @@ fn fs_shade(@builtin(position) frag: vec4<f32>) -> ShadeOut {
     var albedo: vec3<f32>;
     var n: vec3<f32>;
     var grain_occ = 0.0;
-    if (dg < dr) {
-        let p = textureLoad(grain_packed, px, 0);
+    if (p.a > 0.0) {
         let nxy = p.rg * 2.0 - 1.0;
         let n_grain = vec3<f32>(nxy, sqrt(max(0.0, 1.0 - dot(nxy, nxy))));
         let su = (relief.b - 0.5) * 4.0;
@@ -48,8 +40,5 @@ fn fs_shade(@builtin(position) frag: vec4<f32>) -> ShadeOut {
     }
     let ambient = g.light_dir.w * (1.0 - g.occlusion.x * grain_occ) * (1.0 - g.occlusion.y * relief.r);
     let direct = key_light(n) * (1.0 - g.light.y * relief.g) * (1.0 - 0.5 * g.occlusion.x * grain_occ);
-    var out: ShadeOut;
-    out.colour = vec4<f32>(albedo * (ambient + direct) * vignette(vec2<f32>(px)), 1.0);
-    out.depth_m = min(dg, dr);
-    return out;
+    return vec4<f32>(albedo * (ambient + direct) * vignette(vec2<f32>(px)), 1.0);
 }

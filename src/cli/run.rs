@@ -1,0 +1,278 @@
+//! `sandservo run SCENE`: one whole shaping experiment in the simulator, written to a folder.
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
+use sandservo::controller::policy::Orientation;
+use sandservo::controller::shaping::{
+    Event, FolderRecorder, IterationRecord, Recorder, RunConfig, RunOptions, RunSummary, Shaper,
+    StopRule,
+};
+use sandservo::controller::{Params, set_opencv_threads};
+use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
+use sandservo::sim::SimConfig;
+use sandservo::sim::render::RenderConfig;
+use sandservo::sim::scenario::{self, TRUTH_CELL_M};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+const AFTER_HELP: &str = "\
+Builds the scene's world (settled initial sand), makes the desired image I* (scripted targets:
+the scene's actions applied to the same initial state), then runs the paper's loop: observe I_k
+with the tool at H, e_k = 1 - NMI(I_k, I*), stop by the termination rule, choose and execute a
+push or tap by visual servoing. Everything the controller sees is rendered images and the tool
+height; ground truth is used only for truth.json.
+
+Output folder (--out, default runs/SCENE-sSEED):
+  summary.json   scene, strategy, seed, errors (e_1..e_K), actions, termination, wall_secs,
+                 sim_secs, per-iteration records (ROIs, contours, timings), config, params
+  events.jsonl   one JSON event per line
+  desired.png    I*
+  iter_XXX.png   I_k for k = 1, 2, ...
+  truth.json     ground truth (metrics only): sand-mask IoU with the desired state before and
+                 after, grains lost, wall time in physics and rendering";
+
+/// Push strategy (paper Sect. 6.4.3).
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum StrategyArg {
+    /// The matched pair of contour samples farthest apart.
+    Max,
+    /// The contours' centroids.
+    Average,
+    /// The network trained on the human triplets.
+    Learned,
+}
+
+/// Action-type selection.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum SelectArg {
+    /// The scene's schedule.
+    Schedule,
+    /// Push when ||x^P_k - x^P*|| > alpha ||I~_k - I~*||, else tap.
+    Auto,
+    /// A human at the keyboard (t, m, a, l, s).
+    Interactive,
+}
+
+/// Termination rule.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum TerminationArg {
+    /// e_{k+1} > e_k.
+    Strict,
+    /// e_{k+1} - e_k > 0.005.
+    Relaxed,
+    /// Only the iteration budget and the target error.
+    Budget,
+}
+
+/// Arguments of `sandservo run`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = AFTER_HELP)]
+pub struct Args {
+    /// Built-in scene name or path to a scene TOML file.
+    pub scene: String,
+    /// Push strategy (default: the scene's).
+    #[arg(long, value_enum)]
+    pub strategy: Option<StrategyArg>,
+    /// Action-type selection (default: the scene's).
+    #[arg(long, value_enum)]
+    pub select: Option<SelectArg>,
+    /// Weight alpha of the automatic selection.
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Orient the tool along each push (the paper's Discussion).
+    #[arg(long)]
+    pub orientation: bool,
+    /// Seed of the controller's random choices (default: the scene's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Iteration budget K (default: the scene's).
+    #[arg(long)]
+    pub max_iters: Option<u32>,
+    /// Termination rule (default: the scene's).
+    #[arg(long, value_enum)]
+    pub termination: Option<TerminationArg>,
+    /// Keep going after the termination rule fires (the paper's dashed curves).
+    #[arg(long)]
+    pub keep_going: bool,
+    /// Controller parameters as JSON (any subset of `Params`).
+    #[arg(long, value_name = "FILE")]
+    pub params: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// A recorder that forwards to the folder and drives a progress bar.
+struct Progress {
+    inner: FolderRecorder,
+    bar: ProgressBar,
+}
+
+impl Recorder for Progress {
+    fn start(
+        &mut self,
+        config: &RunConfig,
+        desired: &image::RgbImage,
+    ) -> sandservo::controller::error::Result<()> {
+        self.inner.start(config, desired)
+    }
+    fn event(&mut self, event: &Event) -> sandservo::controller::error::Result<()> {
+        self.inner.event(event)
+    }
+    fn iteration(
+        &mut self,
+        record: &IterationRecord,
+        image: &image::RgbImage,
+    ) -> sandservo::controller::error::Result<()> {
+        self.bar
+            .set_message(format!("e_{} = {:.3}", record.k, record.error));
+        self.bar.inc(1);
+        self.inner.iteration(record, image)
+    }
+    fn finish(&mut self, summary: &RunSummary) -> sandservo::controller::error::Result<()> {
+        self.bar.finish_and_clear();
+        self.inner.finish(summary)
+    }
+}
+
+/// Ground truth kept beside the controller's own record (metrics only).
+#[derive(Debug, Serialize)]
+struct Truth {
+    iou_initial: Option<f64>,
+    iou_final: Option<f64>,
+    grains: usize,
+    grains_lost: usize,
+    physics_wall_secs: f64,
+    render_wall_secs: f64,
+    frames_rendered: u64,
+    setup_wall_secs: f64,
+}
+
+/// Runs the experiment.
+pub fn run(args: &Args) -> Result<()> {
+    let t0 = Instant::now();
+    let scene = Scene::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
+    let params = match &args.params {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading params {}", path.display()))?;
+            serde_json::from_str::<Params>(&text)
+                .with_context(|| format!("params file {}", path.display()))?
+        }
+        None => Params::default(),
+    };
+    // One experiment per core: OpenCV on the calling thread.
+    set_opencv_threads(1)?;
+    let options = RunOptions {
+        strategy: args.strategy.map(|s| match s {
+            StrategyArg::Max => PushStrategy::Max,
+            StrategyArg::Average => PushStrategy::Average,
+            StrategyArg::Learned => PushStrategy::Learned,
+        }),
+        select: args.select.map(|s| match s {
+            SelectArg::Schedule => Selection::Schedule,
+            SelectArg::Auto => Selection::Auto,
+            SelectArg::Interactive => Selection::Interactive,
+        }),
+        alpha: args.alpha,
+        orientation: args.orientation.then_some(Orientation::AlongPush),
+        seed: args.seed,
+        max_iterations: args.max_iters,
+        termination: args.termination.map(|t| match t {
+            TerminationArg::Strict => TerminationRule::Strict,
+            TerminationArg::Relaxed => TerminationRule::Relaxed,
+            TerminationArg::Budget => TerminationRule::Budget,
+        }),
+        target_error: None,
+        keep_going: args.keep_going,
+    };
+    let mut shaper = Shaper::from_scene(&scene, params, &options)
+        .with_context(|| format!("controller for scene `{}`", scene.name))?;
+    let seed = options.seed.unwrap_or(scene.seed);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-s{seed}", scene.name)));
+
+    eprintln!(
+        "building scene `{}` (settling the sand, making I*) ...",
+        scene.name
+    );
+    let prepared = scenario::prepare(&scene, SimConfig::default(), RenderConfig::default())
+        .with_context(|| format!("preparing scene `{}`", scene.name))?;
+    let desired_truth = prepared.desired_heightmap.clone();
+    let grains = prepared.world.grain_count();
+    let (mut plant, desired) = SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())
+        .context("simulated plant")?;
+    let setup_wall_secs = t0.elapsed().as_secs_f64();
+    let iou = |plant: &SimPlant| {
+        desired_truth.as_ref().and_then(|d| {
+            plant
+                .world()
+                .heightmap(TRUTH_CELL_M)
+                .occupancy_iou(d, 0.003)
+        })
+    };
+    let iou_initial = iou(&plant);
+
+    let bar = ProgressBar::new(u64::from(shaper.config().termination.max_iterations) + 1);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} iteration {pos}/{len} {msg} [{elapsed}]")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut recorder = Progress {
+        inner: FolderRecorder::create(&out)
+            .with_context(|| format!("output folder {}", out.display()))?,
+        bar,
+    };
+    eprintln!("{grains} grains; running (output in {}) ...", out.display());
+    let summary = shaper
+        .run(&mut plant, &desired, &mut recorder)
+        .context("shaping run")?;
+
+    let times = plant.times();
+    let truth = Truth {
+        iou_initial,
+        iou_final: iou(&plant),
+        grains,
+        grains_lost: plant.world().grains_accounting().lost,
+        physics_wall_secs: times.physics.as_secs_f64(),
+        render_wall_secs: times.render.as_secs_f64(),
+        frames_rendered: times.frames,
+        setup_wall_secs,
+    };
+    let truth_path = out.join("truth.json");
+    std::fs::write(&truth_path, serde_json::to_string_pretty(&truth)?)
+        .with_context(|| format!("writing {}", truth_path.display()))?;
+
+    let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
+    println!(
+        "scene {} strategy {:?} seed {}",
+        summary.scene, summary.strategy, summary.seed
+    );
+    println!("e_k: {}", errors.join(" "));
+    println!(
+        "termination: {:?} at k = {} ({})",
+        summary.termination.rule, summary.termination.k, summary.termination.detail
+    );
+    if let (Some(a), Some(b)) = (truth.iou_initial, truth.iou_final) {
+        println!("ground-truth sand-mask IoU with the desired state: {a:.3} -> {b:.3}");
+    }
+    println!(
+        "wall {:.1} s (setup {:.1} s, physics {:.1} s, rendering {:.1} s for {} frames), simulated {:.1} s",
+        summary.wall_secs + setup_wall_secs,
+        setup_wall_secs,
+        truth.physics_wall_secs,
+        truth.render_wall_secs,
+        truth.frames_rendered,
+        summary.sim_secs
+    );
+    println!("output: {}", out.display());
+    println!("  summary.json, events.jsonl, desired.png, iter_XXX.png (I_k), truth.json");
+    if summary.termination.rule == StopRule::Aborted {
+        bail!("run aborted: {}", summary.termination.detail);
+    }
+    Ok(())
+}

@@ -1,0 +1,174 @@
+//! The paper's closed loop on the simulator: pushing with the maximum strategy lowers the image
+//! error and brings the sand's ground-truth outline toward the desired one; tapping lowers the
+//! sand; the same seed gives the same actions and error trajectory. The controller sees only
+//! rendered images and the tool height; ground truth is read here for the checks alone.
+
+use sandservo::controller::Params;
+use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
+use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
+use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
+use sandservo::sim::SimConfig;
+use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig};
+use sandservo::sim::scenario::{self, Scenario, TRUTH_CELL_M};
+
+/// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
+/// require one.
+fn prepare(scene: &Scene) -> Option<Scenario> {
+    match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            if std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") {
+                panic!("scenario {}: {e}", scene.name);
+            }
+            eprintln!("skipped: {e}");
+            None
+        }
+    }
+}
+
+fn run(scene: &Scene, options: &RunOptions) -> Option<(RunSummary, SimPlant, GroundTruth)> {
+    let prepared = prepare(scene)?;
+    let desired_truth = prepared.desired_heightmap.clone();
+    let (mut plant, desired) =
+        SimPlant::from_scenario(prepared, scene, SimPlantConfig::default()).expect("plant");
+    let initial = plant.world().heightmap(TRUTH_CELL_M);
+    let mut shaper = Shaper::from_scene(scene, Params::default(), options).expect("controller");
+    let mut recorder = MemoryRecorder::default();
+    let summary = shaper
+        .run(&mut plant, &desired, &mut recorder)
+        .expect("run");
+    Some((
+        summary,
+        plant,
+        GroundTruth {
+            initial,
+            desired_truth,
+        },
+    ))
+}
+
+struct GroundTruth {
+    initial: sandservo::sim::Heightmap,
+    desired_truth: Option<sandservo::sim::Heightmap>,
+}
+
+#[test]
+fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
+    let scene = Scene::builtin("push_small").expect("built in");
+    // The paper's pushing protocol: up to 5 pushes, stopped by e_{k+1} > e_k.
+    let options = RunOptions {
+        max_iterations: Some(5),
+        termination: Some(TerminationRule::Strict),
+        ..RunOptions::default()
+    };
+    let Some((summary, plant, truth)) = run(&scene, &options) else {
+        return;
+    };
+    eprintln!(
+        "e_k = {:?}, termination {:?}",
+        summary.errors, summary.termination
+    );
+    assert_ne!(
+        summary.termination.rule,
+        StopRule::Aborted,
+        "{}",
+        summary.termination.detail
+    );
+    let e = &summary.errors;
+    assert!(e.len() >= 3, "at least a few iterations ran: {e:?}");
+    let best = e.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(best < e[0], "e_k decreases: {e:?}");
+    let desired = truth
+        .desired_truth
+        .expect("scripted target has ground truth");
+    let iou0 = truth
+        .initial
+        .occupancy_iou(&desired, 0.003)
+        .expect("same grid");
+    let iou1 = plant
+        .world()
+        .heightmap(TRUTH_CELL_M)
+        .occupancy_iou(&desired, 0.003)
+        .expect("same grid");
+    eprintln!("ground-truth IoU {iou0:.3} -> {iou1:.3}");
+    assert!(
+        iou1 > iou0,
+        "IoU with the desired outline rises: {iou0} -> {iou1}"
+    );
+    assert_eq!(plant.world().grains_accounting().lost, 0);
+}
+
+#[test]
+fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
+    let scene = Scene::builtin("tap_small").expect("built in");
+    let options = RunOptions {
+        max_iterations: Some(4),
+        termination: Some(TerminationRule::Budget),
+        ..RunOptions::default()
+    };
+    let Some((summary, plant, truth)) = run(&scene, &options) else {
+        return;
+    };
+    eprintln!(
+        "e_k = {:?}, actions {:?}",
+        summary.errors,
+        summary.actions.len()
+    );
+    assert_ne!(
+        summary.termination.rule,
+        StopRule::Aborted,
+        "{}",
+        summary.termination.detail
+    );
+    // Where the scripted taps flattened the pile, the sand must have come down.
+    let Target::Scripted { actions } = &scene.target else {
+        panic!("tap_small has a scripted target");
+    };
+    let spots: Vec<[f64; 2]> = actions
+        .iter()
+        .filter_map(|a| match a {
+            ScriptedAction::Tap { at_m, .. } => Some(*at_m),
+            ScriptedAction::Push { .. } => None,
+        })
+        .collect();
+    let mean_over = |h: &sandservo::sim::Heightmap| {
+        spots
+            .iter()
+            .map(|p| h.mean_in([p[0] - 0.01, p[0] + 0.01], [p[1] - 0.01, p[1] + 0.01]))
+            .sum::<f64>()
+            / spots.len() as f64
+    };
+    let before = mean_over(&truth.initial);
+    let after = mean_over(&plant.world().heightmap(TRUTH_CELL_M));
+    eprintln!(
+        "height over the flattened region {:.1} mm -> {:.1} mm",
+        before * 1e3,
+        after * 1e3
+    );
+    assert!(
+        after < before - 0.001,
+        "tapping lowers the pile: {before} -> {after}"
+    );
+}
+
+#[test]
+fn same_seed_gives_the_same_actions_and_errors() {
+    let scene = Scene::builtin("push_small").expect("built in");
+    let options = RunOptions {
+        max_iterations: Some(2),
+        termination: Some(TerminationRule::Budget),
+        seed: Some(5),
+        ..RunOptions::default()
+    };
+    let Some((a, _, _)) = run(&scene, &options) else {
+        return;
+    };
+    let Some((b, _, _)) = run(&scene, &options) else {
+        return;
+    };
+    assert_eq!(a.errors, b.errors);
+    assert_eq!(
+        serde_json::to_string(&a.actions).expect("json"),
+        serde_json::to_string(&b.actions).expect("json")
+    );
+}
