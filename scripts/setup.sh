@@ -33,6 +33,13 @@ done
 cargo fmt --version >/dev/null 2>&1 || { echo "setup: rustfmt missing (rustup component add rustfmt)" >&2; exit 1; }
 cargo clippy --version >/dev/null 2>&1 || { echo "setup: clippy missing (rustup component add clippy)" >&2; exit 1; }
 
+# Mesa's Vulkan loader probes for a Wayland session and complains when there is none; a
+# private runtime dir keeps headless runs quiet.
+if [ -z "${XDG_RUNTIME_DIR:-}" ]; then
+  export XDG_RUNTIME_DIR=/tmp/sandservo-runtime-$(id -u)
+  mkdir -p -m 700 "$XDG_RUNTIME_DIR"
+fi
+
 # One persistent target directory outside the clone, so that CI and the main
 # job share one build and a warm run only rebuilds the workspace crates.
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/cache/sandservo/target}"
