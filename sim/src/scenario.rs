@@ -36,6 +36,23 @@ impl std::fmt::Debug for Scenario {
     }
 }
 
+/// Turns a world in the scene's initial state into its desired state: applies the scene's
+/// scripted target actions in order and parks the tool above the home pixel. An image target
+/// has no desired state to simulate and is an error.
+pub fn apply_scripted_target(world: &mut SandWorld, scene: &Scene) -> Result<(), SimError> {
+    let Target::Scripted { actions } = &scene.target else {
+        return Err(invalid(
+            "target",
+            "the desired shape is an image file, not scripted actions",
+        ));
+    };
+    let params = ScriptParams::from_robot(&scene.robot);
+    for action in actions {
+        run_action(world, action, &params)?;
+    }
+    world.place_tool(home_position_m(scene)?, 0.0)
+}
+
 /// Builds the world, the renderer and the desired image of `scene`.
 pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Scenario, SimError> {
     let mut world = SandWorld::with_config(scene, sim)?;
@@ -43,13 +60,9 @@ pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Sc
     let mut renderer = Renderer::new(&camera, render)?;
     let home = home_position_m(scene)?;
     let (desired, desired_heightmap) = match &scene.target {
-        Target::Scripted { actions } => {
+        Target::Scripted { .. } => {
             let start = world.snapshot_bytes()?;
-            let params = ScriptParams::from_robot(&scene.robot);
-            for action in actions {
-                run_action(&mut world, action, &params)?;
-            }
-            world.place_tool(home, 0.0)?;
+            apply_scripted_target(&mut world, scene)?;
             let frame = renderer.render(&world.view())?;
             let truth = world.heightmap(TRUTH_CELL_M);
             world.restore_bytes(&start)?;

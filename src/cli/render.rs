@@ -4,8 +4,7 @@ use anyhow::{Context, Result, bail};
 use sandservo::scenes::{Scene, Target};
 use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{DepthImage, RenderConfig, Renderer};
-use sandservo::sim::script::{ScriptParams, run_action};
-use sandservo::sim::world::home_position_m;
+use sandservo::sim::scenario::apply_scripted_target;
 use sandservo::sim::{SandWorld, SimConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -68,19 +67,8 @@ pub fn run(args: &Args) -> Result<()> {
         let mut world = SandWorld::with_config(&scene, SimConfig::default())
             .with_context(|| format!("scene {}: building and settling the sand", scene.name))?;
         if args.desired {
-            let Target::Scripted { actions } = &scene.target else {
-                bail!("scene {}: unreachable target kind", scene.name);
-            };
-            let params = ScriptParams::from_robot(&scene.robot);
-            for (i, action) in actions.iter().enumerate() {
-                run_action(&mut world, action, &params)
-                    .with_context(|| format!("scene {}: target action {}", scene.name, i + 1))?;
-            }
-            let home = home_position_m(&scene)
-                .with_context(|| format!("scene {}: home pixel", scene.name))?;
-            world
-                .place_tool(home, 0.0)
-                .with_context(|| format!("scene {}: parking the tool", scene.name))?;
+            apply_scripted_target(&mut world, &scene)
+                .with_context(|| format!("scene {}: making the desired shape", scene.name))?;
         }
         let frame = renderer.render(&world.view()).context("rendering")?;
         (frame.rgb, Some(frame.depth_m))

@@ -1,7 +1,8 @@
 //! Hand-made scene views for tests, benchmarks and demos, without the physics world: beds of
 //! hexagonally packed grains with seeded albedo, and a tool pose.
 
-use crate::view::{GrainsView, SandboxView, SceneView, ToolBox, ToolPart};
+use crate::tool::{ToolShape, ToolState};
+use crate::view::{GrainsView, SandboxView, SceneView, ToolBox};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -137,57 +138,15 @@ impl GrainSet {
     }
 }
 
-/// The default tool (the physics world's `ToolShape::default()`: a 20 x 26 x 40 mm tip and a
-/// 16 x 10 mm handle rising at 0.35 rad along the tool's `+x`), with its tip's bottom centre
-/// at `tcp_m` and yaw `yaw_rad` about the vertical.
+/// The physics world's default tool (`ToolShape::default()`), with its tip's bottom centre at
+/// `tcp_m` and yaw `yaw_rad` about the vertical: the same boxes the world hands the renderer.
 pub fn tool_at(tcp_m: [f32; 3], yaw_rad: f32) -> Vec<ToolBox> {
-    let tip = [0.010f32, 0.013, 0.020];
-    let (hw, ht, len, pitch) = (0.008f32, 0.005f32, 0.12f32, 0.35f32);
-    let (s, c) = (yaw_rad / 2.0).sin_cos();
-    let yaw_q = [0.0, 0.0, s, c];
-    let (cy, sy) = (yaw_rad.cos(), yaw_rad.sin());
-    let local_to_world = |p: [f32; 3]| {
-        [
-            tcp_m[0] + cy * p[0] - sy * p[1],
-            tcp_m[1] + sy * p[0] + cy * p[1],
-            tcp_m[2] + p[2],
-        ]
+    let state = ToolState {
+        position_m: tcp_m.map(f64::from),
+        yaw_rad: f64::from(yaw_rad),
+        ..ToolState::default()
     };
-    // Handle: pitched by -pitch about the tool's y (rising along +x), then yawed.
-    let l = len / 2.0;
-    let handle_local = [
-        tip[0] * 0.5 + l * pitch.cos(),
-        0.0,
-        2.0 * tip[2] - ht + l * pitch.sin(),
-    ];
-    let (ps, pc) = (-pitch / 2.0).sin_cos();
-    let pitch_q = [0.0, ps, 0.0, pc];
-    vec![
-        ToolBox {
-            center_m: local_to_world([0.0, 0.0, tip[2]]),
-            half_extents_m: tip,
-            rotation_xyzw: yaw_q,
-            part: ToolPart::Tip,
-        },
-        ToolBox {
-            center_m: local_to_world(handle_local),
-            half_extents_m: [l, hw, ht],
-            rotation_xyzw: quat_mul(yaw_q, pitch_q),
-            part: ToolPart::Handle,
-        },
-    ]
-}
-
-/// Hamilton product of `[x, y, z, w]` quaternions.
-fn quat_mul(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
-    let [ax, ay, az, aw] = a;
-    let [bx, by, bz, bw] = b;
-    [
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ]
+    state.boxes(&ToolShape::default())
 }
 
 /// A scene view of `grains` in `sandbox`, with `tool` boxes.
