@@ -5,6 +5,7 @@
 
 use sandservo::controller::Params;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
+use sandservo::controller::plant::{CameraFrame, Plant, PlantError, VelocityCommand};
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
 use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
 use sandservo::sim::SimConfig;
@@ -52,6 +53,48 @@ struct GroundTruth {
     desired_truth: Option<sandservo::sim::Heightmap>,
 }
 
+/// A plant that measures, at every observation (after settling), the ground-truth sand-mask IoU
+/// with the desired state; the controller sees the wrapped plant unchanged.
+struct TruthProbe {
+    plant: SimPlant,
+    desired: sandservo::sim::Heightmap,
+    iou: Vec<f64>,
+}
+
+impl Plant for TruthProbe {
+    fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
+        self.plant.latest_frame()
+    }
+    fn tool_height_m(&mut self) -> Result<f64, PlantError> {
+        self.plant.tool_height_m()
+    }
+    fn tool_yaw_rad(&mut self) -> Result<f64, PlantError> {
+        self.plant.tool_yaw_rad()
+    }
+    fn send_velocity(&mut self, command: VelocityCommand) -> Result<(), PlantError> {
+        self.plant.send_velocity(command)
+    }
+    fn stop(&mut self) -> Result<(), PlantError> {
+        self.plant.stop()
+    }
+    fn go_home(&mut self) -> Result<(), PlantError> {
+        self.plant.go_home()
+    }
+    fn wait_control_period(&mut self) -> Result<(), PlantError> {
+        self.plant.wait_control_period()
+    }
+    fn settle(&mut self) -> Result<(), PlantError> {
+        self.plant.settle()?;
+        let now = self.plant.world().heightmap(TRUTH_CELL_M);
+        self.iou
+            .push(now.occupancy_iou(&self.desired, 0.003).unwrap_or(0.0));
+        Ok(())
+    }
+    fn now_s(&self) -> f64 {
+        self.plant.now_s()
+    }
+}
+
 #[test]
 fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     let scene = Scene::builtin("push_small").expect("built in");
@@ -61,12 +104,28 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         termination: Some(TerminationRule::Strict),
         ..RunOptions::default()
     };
-    let Some((summary, plant, truth)) = run(&scene, &options) else {
+    let Some(prepared) = prepare(&scene) else {
         return;
     };
+    let desired_truth = prepared
+        .desired_heightmap
+        .clone()
+        .expect("scripted target has ground truth");
+    let (plant, desired) =
+        SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
+    let mut probe = TruthProbe {
+        plant,
+        desired: desired_truth,
+        iou: Vec::new(),
+    };
+    let mut shaper = Shaper::from_scene(&scene, Params::default(), &options).expect("controller");
+    let summary = shaper
+        .run(&mut probe, &desired, &mut MemoryRecorder::default())
+        .expect("run");
+    let e = &summary.errors;
     eprintln!(
-        "e_k = {:?}, termination {:?}",
-        summary.errors, summary.termination
+        "e_k = {e:?}, IoU_k = {:?}, {:?}",
+        probe.iou, summary.termination
     );
     assert_ne!(
         summary.termination.rule,
@@ -74,28 +133,25 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         "{}",
         summary.termination.detail
     );
-    let e = &summary.errors;
-    assert!(e.len() >= 3, "at least a few iterations ran: {e:?}");
-    let best = e.iter().copied().fold(f64::INFINITY, f64::min);
-    assert!(best < e[0], "e_k decreases: {e:?}");
-    let desired = truth
-        .desired_truth
-        .expect("scripted target has ground truth");
-    let iou0 = truth
-        .initial
-        .occupancy_iou(&desired, 0.003)
-        .expect("same grid");
-    let iou1 = plant
-        .world()
-        .heightmap(TRUTH_CELL_M)
-        .occupancy_iou(&desired, 0.003)
-        .expect("same grid");
-    eprintln!("ground-truth IoU {iou0:.3} -> {iou1:.3}");
-    assert!(
-        iou1 > iou0,
-        "IoU with the desired outline rises: {iou0} -> {iou1}"
+    assert!(e.len() >= 3, "at least two pushes ran: {e:?}");
+    assert_eq!(
+        probe.iou.len(),
+        e.len(),
+        "one ground-truth measurement per observation"
     );
-    assert_eq!(plant.world().grains_accounting().lost, 0);
+    let (best, e_best) = e
+        .iter()
+        .copied()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("errors");
+    assert!(e_best < e[0], "e_k decreases: {e:?}");
+    assert!(
+        probe.iou[best] > probe.iou[0],
+        "where e_k is lowest the outline is nearer the desired one: IoU {:?}",
+        probe.iou
+    );
+    assert_eq!(probe.plant.world().grains_accounting().lost, 0);
 }
 
 #[test]

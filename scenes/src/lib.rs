@@ -305,7 +305,7 @@ impl Default for RobotSpec {
             push_height_m: 0.002,
             tap_height_m: 0.008,
             speed_xy_m_per_s: 0.05,
-            speed_z_m_per_s: 0.05,
+            speed_z_m_per_s: 0.1,
             yaw_rate_rad_per_s: 1.0,
         }
     }

@@ -121,6 +121,10 @@ pub struct SimConfig {
     pub freeze_speed_m_per_s: f64,
     /// A grain faster than this wakes its frozen neighbours (propagates slides), m/s.
     pub wake_speed_m_per_s: f64,
+    /// A frozen grain that a dynamic grain overlaps by more than this fraction of the
+    /// diameter is being pushed, and wakes (resting overlaps under weight and cohesion are
+    /// ~0.015).
+    pub wake_overlap_ratio: f64,
     /// The sand counts as settled when no dynamic grain is faster than this, m/s.
     pub settle_speed_m_per_s: f64,
     /// Turn the activity window off (every grain always dynamic): the reference for tests and
@@ -141,6 +145,7 @@ impl Default for SimConfig {
             activity_margin_m: 0.03,
             freeze_speed_m_per_s: 0.002,
             wake_speed_m_per_s: 0.02,
+            wake_overlap_ratio: 0.03,
             settle_speed_m_per_s: 0.005,
             all_dynamic: false,
             settle_time_s: 1.0,
@@ -177,6 +182,7 @@ impl SimConfig {
         pos("sim.activity_margin_m", self.activity_margin_m)?;
         pos("sim.freeze_speed_m_per_s", self.freeze_speed_m_per_s)?;
         pos("sim.wake_speed_m_per_s", self.wake_speed_m_per_s)?;
+        pos("sim.wake_overlap_ratio", self.wake_overlap_ratio)?;
         pos("sim.settle_speed_m_per_s", self.settle_speed_m_per_s)?;
         if !(self.settle_time_s.is_finite() && self.settle_time_s >= 0.0) {
             return Err(invalid("sim.settle_time_s", "must be finite and >= 0"));

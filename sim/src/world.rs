@@ -562,7 +562,11 @@ impl SandWorld {
         let m = self.config.activity_margin_m as f32;
         // The next pose is one step (< 2 mm) from the current one: the margin covers the sweep.
         let frames = self.tool_frames(next);
-        let keep = 1.5 * m;
+        // Hysteresis against flicker at the window's edge while the tool moves; a still tool
+        // (an action's end, settling) lets grains freeze as soon as they leave the window.
+        let v = next.velocity_m_per_s;
+        let tool_moving = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() > 1e-3;
+        let keep = if tool_moving { 1.5 * m } else { m };
         // Distance from a grain centre to the nearest tool box (0 inside), metres.
         let distance = |p: &[f32; 3]| {
             frames
@@ -580,34 +584,38 @@ impl SandWorld {
         };
         let freeze_v = self.config.freeze_speed_m_per_s as f32;
         let wake_v = self.config.wake_speed_m_per_s as f32;
-        let mut wake_around = Vec::new();
         for i in 0..self.grains.len() {
             let d = distance(&self.centers[i]);
             if d < m {
                 self.set_dynamic(i, true);
-            } else if self.dynamic[i] {
-                if self.speeds[i] > wake_v {
-                    wake_around.push(i);
-                } else if self.speeds[i] < freeze_v && d > keep {
-                    self.set_dynamic(i, false);
-                }
+            } else if self.dynamic[i] && self.speeds[i] < freeze_v && d > keep {
+                self.set_dynamic(i, false);
             }
         }
-        if !wake_around.is_empty() {
-            let r = self.material.grain_radius_m as f32;
-            let reach2 = (2.0 * r + self.material.cohesion_gap_m() as f32 + 0.2 * r).powi(2);
-            let mut to_wake = Vec::new();
-            for &i in &wake_around {
-                let p = self.centers[i];
-                self.grid.for_each_near(&p, |j| {
-                    if !self.dynamic[j] && dist2(&p, &self.centers[j]) < reach2 {
+        // Wake frozen grains next to fast grains (slides propagate) and frozen grains that a
+        // dynamic grain presses into (a compression front propagates: a frozen grain is a rigid
+        // obstacle only while nothing loads it).
+        let r = self.material.grain_radius_m as f32;
+        let reach2 = (2.0 * r + self.material.cohesion_gap_m() as f32 + 0.2 * r).powi(2);
+        let pressed2 = (2.0 * r * (1.0 - self.config.wake_overlap_ratio as f32)).powi(2);
+        let mut to_wake = Vec::new();
+        for i in 0..self.grains.len() {
+            if !self.dynamic[i] {
+                continue;
+            }
+            let fast = self.speeds[i] > wake_v;
+            let p = self.centers[i];
+            self.grid.for_each_near(&p, |j| {
+                if !self.dynamic[j] {
+                    let d2 = dist2(&p, &self.centers[j]);
+                    if (fast && d2 < reach2) || d2 < pressed2 {
                         to_wake.push(j);
                     }
-                });
-            }
-            for j in to_wake {
-                self.set_dynamic(j, true);
-            }
+                }
+            });
+        }
+        for j in to_wake {
+            self.set_dynamic(j, true);
         }
     }
 

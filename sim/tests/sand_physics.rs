@@ -276,31 +276,69 @@ fn tapping_lowers_the_local_height() {
     assert_no_grain_lost(&w);
 }
 
+/// Mean of heightmaps on the same grid.
+fn mean_heightmap(maps: &[sandservo_sim::Heightmap]) -> sandservo_sim::Heightmap {
+    let mut mean = maps[0].clone();
+    for (i, h) in mean.height_m.iter_mut().enumerate() {
+        *h = maps.iter().map(|m| m.height_m[i]).sum::<f64>() / maps.len() as f64;
+    }
+    mean
+}
+
 #[test]
-#[ignore = "measured 3.3 mm RMS at the default 3 cm window (2.4 mm at 5 cm, 2.0 mm at 8 cm): \
-            target 2 mm not met at a margin fast enough for the benches (issue 3 note)"]
+#[ignore = "measured 2.3 mm RMS between 3-run means (single runs 2.9 mm; all-dynamic against \
+            itself with a 1 um nudge 1.8 mm): target 2 mm not met (issue 3 note)"]
 fn the_activity_window_agrees_with_all_dynamic_physics() {
+    // A push is chaotic: nudging one grain by 1 um changes the outcome by ~1.8 mm RMS even with
+    // every grain dynamic. So the window is judged on what it could change systematically: the
+    // mean heightmap over three runs whose initial states differ by a 1-2 um nudge.
     let push = ScriptedAction::Push {
         from_m: [0.04, 0.01],
         to_m: [-0.03, 0.01],
         yaw_rad: 0.0,
     };
-    let mut maps = Vec::new();
-    for all_dynamic in [false, true] {
-        let mut w = world(
-            &bed(0.02),
-            BOX,
-            true,
+    let run = |all_dynamic: bool, nudge_m: f64| {
+        let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
+        let mut centers = init::grain_centers(&bed(0.02), material.grain_radius_m, BOX, 11);
+        centers[0][0] += nudge_m;
+        let mut w = SandWorld::from_parts(
+            material,
             SimConfig {
                 all_dynamic,
                 ..SimConfig::default()
             },
-        );
+            SandboxView {
+                inner_size_m: [BOX[0] as f32, BOX[1] as f32],
+                wall_height_m: 0.06,
+                wall_thickness_m: 0.01,
+            },
+            std::f64::consts::PI,
+            &centers,
+            11,
+            ToolShape::default(),
+            ToolLimits::default(),
+            [0.05, 0.0, 0.07],
+        )
+        .expect("valid world");
+        w.settle(0.5, 1.5).expect("settles");
         run_action(&mut w, &push, &params()).expect("push runs");
         assert_no_grain_lost(&w);
-        maps.push(w.heightmap(0.002));
-    }
-    let rms = maps[0].rms_difference_m(&maps[1]).expect("same grid");
-    eprintln!("window vs all-dynamic heightmap RMS {:.2} mm", rms * 1e3);
+        w.heightmap(0.002)
+    };
+    let nudges = [0.0, 1e-6, 2e-6];
+    let window: Vec<_> = nudges.iter().map(|n| run(false, *n)).collect();
+    let dynamic: Vec<_> = nudges.iter().map(|n| run(true, *n)).collect();
+    let floor = dynamic[0].rms_difference_m(&dynamic[1]).expect("same grid");
+    let single = window[0].rms_difference_m(&dynamic[0]).expect("same grid");
+    let rms = mean_heightmap(&window)
+        .rms_difference_m(&mean_heightmap(&dynamic))
+        .expect("same grid");
+    eprintln!(
+        "window vs all-dynamic: mean of 3 runs {:.2} mm RMS (single runs {:.2} mm; \
+         all-dynamic vs itself with a 1 um nudge {:.2} mm)",
+        rms * 1e3,
+        single * 1e3,
+        floor * 1e3
+    );
     assert!(rms < 0.002, "RMS {rms} m");
 }

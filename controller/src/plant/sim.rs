@@ -21,6 +21,11 @@ pub struct SimPlantConfig {
     pub camera_period_s: f64,
     /// Longest wait for the sand to settle before an observation, seconds.
     pub settle_max_s: f64,
+    /// The camera's sand picture is refreshed when some grain has moved more than this since
+    /// it was last drawn, metres. 0.15 mm is a quarter pixel at 0.4 m (615 px focal length):
+    /// below that a RealSense image cannot show the motion, and the renderer reuses its cached
+    /// sand layer instead of re-splatting creeping grains every frame.
+    pub redraw_motion_m: f64,
 }
 
 impl Default for SimPlantConfig {
@@ -29,6 +34,7 @@ impl Default for SimPlantConfig {
             control_period_s: 0.01,
             camera_period_s: 1.0 / 30.0,
             settle_max_s: 2.0,
+            redraw_motion_m: 0.000_15,
         }
     }
 }
@@ -53,6 +59,8 @@ pub struct SimPlant {
     home_m: [f64; 3],
     frame: Option<CameraFrame>,
     times: SimPlantTimes,
+    /// Grain centres as last drawn (see [`SimPlantConfig::redraw_motion_m`]).
+    drawn_centers_m: Vec<[f32; 3]>,
 }
 
 impl std::fmt::Debug for SimPlant {
@@ -88,6 +96,7 @@ impl SimPlant {
             home_m,
             frame: None,
             times: SimPlantTimes::default(),
+            drawn_centers_m: Vec::new(),
         }
     }
 
@@ -119,9 +128,21 @@ impl SimPlant {
 
     fn render(&mut self) -> Result<CameraFrame, PlantError> {
         let t = Instant::now();
+        let centers = self.world.grain_centers_m();
+        let limit2 = (self.config.redraw_motion_m as f32).powi(2);
+        let moved = centers.len() != self.drawn_centers_m.len()
+            || centers.iter().zip(&self.drawn_centers_m).any(|(a, b)| {
+                (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2) > limit2
+            });
+        if moved {
+            self.drawn_centers_m.clear();
+            self.drawn_centers_m.extend_from_slice(centers);
+        }
+        let mut view = self.world.view();
+        view.grains.centers_m = &self.drawn_centers_m;
         let frame = self
             .renderer
-            .render(&self.world.view())
+            .render(&view)
             .map_err(|e| PlantError::Sim(e.to_string()))?;
         self.times.render += t.elapsed();
         self.times.frames += 1;
