@@ -147,6 +147,7 @@ struct Truth {
     physics_wall_secs: f64,
     render_wall_secs: f64,
     frames_rendered: u64,
+    frames_with_sand_rendered: u64,
     setup_wall_secs: f64,
 }
 
@@ -241,6 +242,7 @@ pub fn run(args: &Args) -> Result<()> {
         physics_wall_secs: times.physics.as_secs_f64(),
         render_wall_secs: times.render.as_secs_f64(),
         frames_rendered: times.frames,
+        frames_with_sand_rendered: times.sand_frames,
         setup_wall_secs,
     };
     let truth_path = out.join("truth.json");

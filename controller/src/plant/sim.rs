@@ -48,6 +48,8 @@ pub struct SimPlantTimes {
     pub render: Duration,
     /// Frames rendered.
     pub frames: u64,
+    /// Of those, frames whose sand layer had to be re-rendered (the rest reused it).
+    pub sand_frames: u64,
 }
 
 /// The simulator as a plant.
@@ -146,6 +148,7 @@ impl SimPlant {
             .map_err(|e| PlantError::Sim(e.to_string()))?;
         self.times.render += t.elapsed();
         self.times.frames += 1;
+        self.times.sand_frames += u64::from(self.renderer.last_stats().sand_rendered);
         let sequence = self.frame.as_ref().map_or(0, |f| f.sequence + 1);
         Ok(CameraFrame {
             image: frame.rgb,
