@@ -27,9 +27,13 @@ fn prepare(scene: &Scene) -> Option<Scenario> {
     }
 }
 
-fn run(scene: &Scene, options: &RunOptions) -> Option<(RunSummary, SimPlant, GroundTruth)> {
+/// Runs `scene` on the simulator; also returns the plant (ground truth) and the initial
+/// heightmap.
+fn run(
+    scene: &Scene,
+    options: &RunOptions,
+) -> Option<(RunSummary, SimPlant, sandservo::sim::Heightmap)> {
     let prepared = prepare(scene)?;
-    let desired_truth = prepared.desired_heightmap.clone();
     let (mut plant, desired) =
         SimPlant::from_scenario(prepared, scene, SimPlantConfig::default()).expect("plant");
     let initial = plant.world().heightmap(TRUTH_CELL_M);
@@ -38,19 +42,7 @@ fn run(scene: &Scene, options: &RunOptions) -> Option<(RunSummary, SimPlant, Gro
     let summary = shaper
         .run(&mut plant, &desired, &mut recorder)
         .expect("run");
-    Some((
-        summary,
-        plant,
-        GroundTruth {
-            initial,
-            desired_truth,
-        },
-    ))
-}
-
-struct GroundTruth {
-    initial: sandservo::sim::Heightmap,
-    desired_truth: Option<sandservo::sim::Heightmap>,
+    Some((summary, plant, initial))
 }
 
 /// A plant that measures, at every observation (after settling), the ground-truth sand-mask IoU
@@ -162,7 +154,7 @@ fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
         termination: Some(TerminationRule::Budget),
         ..RunOptions::default()
     };
-    let Some((summary, plant, truth)) = run(&scene, &options) else {
+    let Some((summary, plant, initial)) = run(&scene, &options) else {
         return;
     };
     eprintln!(
@@ -194,7 +186,7 @@ fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
             .sum::<f64>()
             / spots.len() as f64
     };
-    let before = mean_over(&truth.initial);
+    let before = mean_over(&initial);
     let after = mean_over(&plant.world().heightmap(TRUTH_CELL_M));
     eprintln!(
         "height over the flattened region {:.1} mm -> {:.1} mm",
