@@ -6,11 +6,13 @@
 use sandservo::controller::Params;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::plant::{CameraFrame, Plant, PlantError, VelocityCommand};
+use sandservo::controller::policy::Action;
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
 use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
-use sandservo::sim::SimConfig;
+use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig};
 use sandservo::sim::scenario::{self, Scenario, TRUTH_CELL_M};
+use sandservo::sim::{SimConfig, ToolShape};
 
 /// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
 /// require one.
@@ -168,34 +170,62 @@ fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
         "{}",
         summary.termination.detail
     );
-    // Where the scripted taps flattened the pile, the sand must have come down.
+    // The taps land where the desired image is flat (within the scripted taps' footprints),
+    // and the sand under them comes down.
     let Target::Scripted { actions } = &scene.target else {
         panic!("tap_small has a scripted target");
     };
-    let spots: Vec<[f64; 2]> = actions
+    let flattened: Vec<[f64; 2]> = actions
         .iter()
         .filter_map(|a| match a {
             ScriptedAction::Tap { at_m, .. } => Some(*at_m),
             ScriptedAction::Push { .. } => None,
         })
         .collect();
-    let mean_over = |h: &sandservo::sim::Heightmap| {
-        spots
+    let camera = Camera::from_spec(&scene.camera).expect("camera");
+    let taps_m: Vec<[f64; 2]> = summary
+        .actions
+        .iter()
+        .filter_map(|a| match a.action {
+            Action::Tap { at_px } => camera
+                .unproject_to_plane(at_px[0], at_px[1], 0.0)
+                .map(|p| [p[0], p[1]]),
+            Action::Push { .. } => None,
+        })
+        .collect();
+    assert!(!taps_m.is_empty(), "the run tapped");
+    for t in &taps_m {
+        let near = flattened
             .iter()
-            .map(|p| h.mean_in([p[0] - 0.01, p[0] + 0.01], [p[1] - 0.01, p[1] + 0.01]))
+            .any(|f| (f[0] - t[0]).abs() < 0.03 && (f[1] - t[1]).abs() < 0.03);
+        assert!(
+            near,
+            "tap at {t:?} m lies in the flattened region {flattened:?}"
+        );
+    }
+    let half = ToolShape::default().tip_half_extents_m;
+    let under_taps = |h: &sandservo::sim::Heightmap| {
+        taps_m
+            .iter()
+            .map(|t| {
+                h.mean_in(
+                    [t[0] - half[0], t[0] + half[0]],
+                    [t[1] - half[1], t[1] + half[1]],
+                )
+            })
             .sum::<f64>()
-            / spots.len() as f64
+            / taps_m.len() as f64
     };
-    let before = mean_over(&initial);
-    let after = mean_over(&plant.world().heightmap(TRUTH_CELL_M));
+    let before = under_taps(&initial);
+    let after = under_taps(&plant.world().heightmap(TRUTH_CELL_M));
     eprintln!(
-        "height over the flattened region {:.1} mm -> {:.1} mm",
+        "height under the taps {:.1} mm -> {:.1} mm",
         before * 1e3,
         after * 1e3
     );
     assert!(
-        after < before - 0.001,
-        "tapping lowers the pile: {before} -> {after}"
+        after < before - 0.003,
+        "tapping lowers the sand: {before} -> {after}"
     );
 }
 

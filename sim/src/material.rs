@@ -115,7 +115,10 @@ pub struct SimConfig {
     /// Rapier's `length_unit` as a multiple of the grain diameter (the default of 1 m makes
     /// contact-pair counts explode for mm grains).
     pub length_unit_diameters: f64,
-    /// Activity window: grains within this distance of the tool are simulated, metres.
+    /// Activity window: grains within this distance of the tool are simulated, metres. 4 cm:
+    /// on the window-vs-all-dynamic test, 3-run mean heightmaps differ by 2.24 mm RMS at 3 cm
+    /// and 1.95 mm at 4 cm (target 2 mm); a full push costs 2.4 s at 3 cm and 3.1 s at 4 cm
+    /// (push_c, 2 cores).
     pub activity_margin_m: f64,
     /// A dynamic grain slower than this may be frozen once outside the window, m/s.
     pub freeze_speed_m_per_s: f64,
@@ -142,7 +145,7 @@ impl Default for SimConfig {
             contact_natural_frequency_hz: 180.0,
             contact_damping_ratio: 10.0,
             length_unit_diameters: 1.0,
-            activity_margin_m: 0.03,
+            activity_margin_m: 0.04,
             freeze_speed_m_per_s: 0.002,
             wake_speed_m_per_s: 0.02,
             wake_overlap_ratio: 0.03,

@@ -286,8 +286,6 @@ fn mean_heightmap(maps: &[sandservo_sim::Heightmap]) -> sandservo_sim::Heightmap
 }
 
 #[test]
-#[ignore = "measured 2.3 mm RMS between 3-run means (single runs 2.9 mm; all-dynamic against \
-            itself with a 1 um nudge 1.8 mm): target 2 mm not met (issue 3 note)"]
 fn the_activity_window_agrees_with_all_dynamic_physics() {
     // A push is chaotic: nudging one grain by 1 um changes the outcome by ~1.8 mm RMS even with
     // every grain dynamic. So the window is judged on what it could change systematically: the
