@@ -65,7 +65,12 @@ fn malformed_toml_names_the_file_and_key() {
     assert!(matches!(err, SceneError::Parse { .. }), "{msg}");
     assert!(msg.contains("typo.toml"), "{msg}");
     assert!(msg.contains("wall_height_m"), "{msg}");
-    assert!(msg.contains("line 9"), "{msg}");
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("wall_height_m"))
+        .expect("fixture line")
+        + 1;
+    assert!(msg.contains(&format!("line {line}")), "{msg}");
 }
 
 #[test]
