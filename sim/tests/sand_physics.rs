@@ -20,12 +20,24 @@ fn params() -> ScriptParams {
 }
 
 fn world(initial: &InitialSand, box_m: [f64; 2], cohesion: bool, config: SimConfig) -> SandWorld {
+    world_nudged(initial, box_m, cohesion, config, 0.0)
+}
+
+/// A settled world; `nudge_m` moves grain 0 along `x` before settling (to probe chaos).
+fn world_nudged(
+    initial: &InitialSand,
+    box_m: [f64; 2],
+    cohesion: bool,
+    config: SimConfig,
+    nudge_m: f64,
+) -> SandWorld {
     let spec = MaterialSpec {
         cohesion,
         ..MaterialSpec::default()
     };
     let material = SandMaterial::from_spec(&spec).expect("valid material");
-    let centers = init::grain_centers(initial, material.grain_radius_m, box_m, 11);
+    let mut centers = init::grain_centers(initial, material.grain_radius_m, box_m, 11);
+    centers[0][0] += nudge_m;
     let sandbox = SandboxView {
         inner_size_m: [box_m[0] as f32, box_m[1] as f32],
         wall_height_m: 0.06,
@@ -296,29 +308,11 @@ fn the_activity_window_agrees_with_all_dynamic_physics() {
         yaw_rad: 0.0,
     };
     let run = |all_dynamic: bool, nudge_m: f64| {
-        let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
-        let mut centers = init::grain_centers(&bed(0.02), material.grain_radius_m, BOX, 11);
-        centers[0][0] += nudge_m;
-        let mut w = SandWorld::from_parts(
-            material,
-            SimConfig {
-                all_dynamic,
-                ..SimConfig::default()
-            },
-            SandboxView {
-                inner_size_m: [BOX[0] as f32, BOX[1] as f32],
-                wall_height_m: 0.06,
-                wall_thickness_m: 0.01,
-            },
-            std::f64::consts::PI,
-            &centers,
-            11,
-            ToolShape::default(),
-            ToolLimits::default(),
-            [0.05, 0.0, 0.07],
-        )
-        .expect("valid world");
-        w.settle(0.5, 1.5).expect("settles");
+        let config = SimConfig {
+            all_dynamic,
+            ..SimConfig::default()
+        };
+        let mut w = world_nudged(&bed(0.02), BOX, true, config, nudge_m);
         run_action(&mut w, &push, &params()).expect("push runs");
         assert_no_grain_lost(&w);
         w.heightmap(0.002)
