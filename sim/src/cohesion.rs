@@ -15,6 +15,8 @@ pub(crate) struct NeighbourGrid {
     cell_start: Vec<u32>,
     sorted: Vec<u32>,
     cell_of: Vec<u32>,
+    /// Scratch for the scatter pass (kept to avoid an allocation per rebuild).
+    fill: Vec<u32>,
 }
 
 impl NeighbourGrid {
@@ -54,9 +56,10 @@ impl NeighbourGrid {
         }
         self.sorted.clear();
         self.sorted.resize(centers.len(), 0);
-        let mut fill = self.cell_start.clone();
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.cell_start);
         for (i, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut fill[c as usize];
+            let slot = &mut self.fill[c as usize];
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }

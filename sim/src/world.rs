@@ -582,10 +582,27 @@ impl SandWorld {
                 })
                 .fold(f32::MAX, f32::min)
         };
+        // A frozen grain outside the boxes' bounding box grown by the margin cannot be within
+        // the margin: skip the exact distance for the (many) far ones.
+        let mut lo = [f32::MAX; 3];
+        let mut hi = [f32::MIN; 3];
+        for (c, to_box, half) in &frames {
+            let m3 = Mat3::from_quat(to_box.inverse());
+            for a in 0..3 {
+                let row = m3.row(a);
+                let ext = row.x.abs() * half[0] + row.y.abs() * half[1] + row.z.abs() * half[2];
+                lo[a] = lo[a].min(c[a] - ext - m);
+                hi[a] = hi[a].max(c[a] + ext + m);
+            }
+        }
         let freeze_v = self.config.freeze_speed_m_per_s as f32;
         let wake_v = self.config.wake_speed_m_per_s as f32;
         for i in 0..self.grains.len() {
-            let d = distance(&self.centers[i]);
+            let p = &self.centers[i];
+            if !self.dynamic[i] && (0..3).any(|a| p[a] < lo[a] || p[a] > hi[a]) {
+                continue;
+            }
+            let d = distance(p);
             if d < m {
                 self.set_dynamic(i, true);
             } else if self.dynamic[i] && self.speeds[i] < freeze_v && d > keep {
