@@ -120,6 +120,11 @@ pub struct SimConfig {
     /// and 1.95 mm at 4 cm (target 2 mm); a full push costs 2.4 s at 3 cm and 3.1 s at 4 cm
     /// (push_c, 2 cores).
     pub activity_margin_m: f64,
+    /// How far the activity window reaches below the tool, metres. The tool comes down on
+    /// sand at most at its vertical speed (1.2 mm per step at 0.1 m/s), so 1.5 cm wakes the
+    /// grains under it a dozen steps before contact, and a tool travelling above the sand
+    /// wakes nothing.
+    pub activity_margin_below_m: f64,
     /// A dynamic grain slower than this may be frozen once outside the window, m/s.
     pub freeze_speed_m_per_s: f64,
     /// A grain faster than this wakes its frozen neighbours (propagates slides), m/s.
@@ -146,6 +151,7 @@ impl Default for SimConfig {
             contact_damping_ratio: 10.0,
             length_unit_diameters: 1.0,
             activity_margin_m: 0.04,
+            activity_margin_below_m: 0.015,
             freeze_speed_m_per_s: 0.002,
             wake_speed_m_per_s: 0.02,
             wake_overlap_ratio: 0.03,
@@ -183,6 +189,7 @@ impl SimConfig {
         pos("sim.contact_damping_ratio", self.contact_damping_ratio)?;
         pos("sim.length_unit_diameters", self.length_unit_diameters)?;
         pos("sim.activity_margin_m", self.activity_margin_m)?;
+        pos("sim.activity_margin_below_m", self.activity_margin_below_m)?;
         pos("sim.freeze_speed_m_per_s", self.freeze_speed_m_per_s)?;
         pos("sim.wake_speed_m_per_s", self.wake_speed_m_per_s)?;
         pos("sim.wake_overlap_ratio", self.wake_overlap_ratio)?;

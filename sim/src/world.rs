@@ -567,16 +567,20 @@ impl SandWorld {
         let v = next.velocity_m_per_s;
         let tool_moving = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() > 1e-3;
         let keep = if tool_moving { 1.5 * m } else { m };
+        let below_scale = m / (self.config.activity_margin_below_m as f32).max(1e-4);
         // Distance from a grain centre to the nearest tool box (0 inside), metres.
         let distance = |p: &[f32; 3]| {
             frames
                 .iter()
                 .map(|(c, to_box, half)| {
                     let local = *to_box * Vector::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+                    // Below a box the tool can only come down on a grain, at most v̄_z per
+                    // step, so the window reaches less far: the vertical gap counts scaled up.
+                    let below = local.z < -half[2];
                     let out = Vector::new(
                         (local.x.abs() - half[0]).max(0.0),
                         (local.y.abs() - half[1]).max(0.0),
-                        (local.z.abs() - half[2]).max(0.0),
+                        (local.z.abs() - half[2]).max(0.0) * if below { below_scale } else { 1.0 },
                     );
                     out.length()
                 })
