@@ -4,7 +4,7 @@
 
 mod render_support;
 
-use render_support::{camera, realistic_bed};
+use render_support::{camera, realistic_bed, small_camera};
 use sandservo_scenes::CameraSpec;
 use sandservo_sim::render::fixtures::{default_sandbox, scene_view, tool_at};
 use sandservo_sim::render::{CameraEffects, RenderConfig, renderer_or_skip};
@@ -96,13 +96,7 @@ fn moving_the_tool_keeps_the_sand_and_moving_a_grain_does_not() {
 #[test]
 fn camera_effects_depend_only_on_seed_and_frame() {
     let test = "camera_effects_depend_only_on_seed_and_frame";
-    let cam = camera(&CameraSpec {
-        width_px: 160,
-        height_px: 120,
-        cx_px: 80.0,
-        cy_px: 60.0,
-        ..CameraSpec::default()
-    });
+    let cam = small_camera();
     let noisy = |seed| RenderConfig {
         effects: CameraEffects {
             seed,

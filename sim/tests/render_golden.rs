@@ -8,8 +8,7 @@
 
 mod render_support;
 
-use render_support::camera;
-use sandservo_scenes::CameraSpec;
+use render_support::small_camera;
 use sandservo_sim::SandboxView;
 use sandservo_sim::render::fixtures::{GrainSet, scene_view, tool_at};
 use sandservo_sim::render::{AdapterChoice, RenderConfig, renderer_or_skip};
@@ -34,13 +33,7 @@ fn golden_path() -> PathBuf {
 #[test]
 fn small_scene_matches_the_golden_image() {
     let test = "small_scene_matches_the_golden_image";
-    let cam = camera(&CameraSpec {
-        width_px: 160,
-        height_px: 120,
-        cx_px: 80.0,
-        cy_px: 60.0,
-        ..CameraSpec::default()
-    });
+    let cam = small_camera();
     let config = RenderConfig {
         // The golden image is lavapipe's; any other adapter is compared within the tolerance.
         adapter: AdapterChoice::from_env(),

@@ -213,6 +213,18 @@ pub fn camera(spec: &sandservo_scenes::CameraSpec) -> sandservo_sim::camera::Cam
     sandservo_sim::camera::Camera::from_spec(spec).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The default camera at 160 x 120 px (principal point at the centre): small scenes for the
+/// golden and determinism tests.
+pub fn small_camera() -> sandservo_sim::camera::Camera {
+    camera(&sandservo_scenes::CameraSpec {
+        width_px: 160,
+        height_px: 120,
+        cx_px: 80.0,
+        cy_px: 60.0,
+        ..sandservo_scenes::CameraSpec::default()
+    })
+}
+
 /// A bed like the real images' (sand on the left ~60 % of the image, the dark floor and the
 /// tool at home on the right): 2.5 mm grains over a 14 mm base, a mound, a groove and a
 /// wavy, sloped edge.
