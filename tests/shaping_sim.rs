@@ -87,6 +87,9 @@ impl Plant for TruthProbe {
     fn now_s(&self) -> f64 {
         self.plant.now_s()
     }
+    fn wall_times(&self) -> Option<sandservo::controller::plant::PlantWallTimes> {
+        self.plant.wall_times()
+    }
 }
 
 #[test]

@@ -125,6 +125,13 @@ pub struct SimConfig {
     /// grains under it a dozen steps before contact, and a tool travelling above the sand
     /// wakes nothing.
     pub activity_margin_below_m: f64,
+    /// How far the activity window reaches behind the tool (beyond its back face, against its
+    /// horizontal travel) and around it while it rises or stands still, metres. The tool can
+    /// reach nothing there within a step (0.4 mm at 5 cm/s); sand that slides into its wake
+    /// moves, stays dynamic by its speed and wakes its neighbours. Ahead and beside a
+    /// travelling, turning or descending tool the full [`SimConfig::activity_margin_m`]
+    /// applies (the compression front of a push, the sand a tap displaces).
+    pub activity_margin_trailing_m: f64,
     /// A dynamic grain slower than this may be frozen once outside the window, m/s.
     pub freeze_speed_m_per_s: f64,
     /// A grain faster than this wakes its frozen neighbours (propagates slides), m/s.
@@ -152,6 +159,7 @@ impl Default for SimConfig {
             length_unit_diameters: 1.0,
             activity_margin_m: 0.04,
             activity_margin_below_m: 0.015,
+            activity_margin_trailing_m: 0.015,
             freeze_speed_m_per_s: 0.002,
             wake_speed_m_per_s: 0.02,
             wake_overlap_ratio: 0.03,
@@ -190,6 +198,10 @@ impl SimConfig {
         pos("sim.length_unit_diameters", self.length_unit_diameters)?;
         pos("sim.activity_margin_m", self.activity_margin_m)?;
         pos("sim.activity_margin_below_m", self.activity_margin_below_m)?;
+        pos(
+            "sim.activity_margin_trailing_m",
+            self.activity_margin_trailing_m,
+        )?;
         pos("sim.freeze_speed_m_per_s", self.freeze_speed_m_per_s)?;
         pos("sim.wake_speed_m_per_s", self.wake_speed_m_per_s)?;
         pos("sim.wake_overlap_ratio", self.wake_overlap_ratio)?;

@@ -568,19 +568,39 @@ impl SandWorld {
         let tool_moving = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() > 1e-3;
         let keep = if tool_moving { 1.5 * m } else { m };
         let below_scale = m / (self.config.activity_margin_below_m as f32).max(1e-4);
-        // Distance from a grain centre to the nearest tool box (0 inside), metres.
+        let trailing_scale = m / (self.config.activity_margin_trailing_m as f32).max(1e-4);
+        // Horizontal direction of travel; `None` while the tool travels no faster than 1 mm/s
+        // horizontally (everything around it is then "behind" unless it comes down: a tool
+        // pressing into sand displaces it sideways). A turning tool sweeps all around.
+        let vxy = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        let sweeping = next.yaw_rate_rad_per_s.abs() > 1e-3 || (vxy <= 1e-3 && v[2] < -1e-3);
+        let travel = (vxy > 1e-3).then(|| [(v[0] / vxy) as f32, (v[1] / vxy) as f32]);
+        // Distance from a grain centre to the nearest tool box (0 inside), scaled so that the
+        // window's edge is at distance `m` in every direction, metres.
         let distance = |p: &[f32; 3]| {
             frames
                 .iter()
                 .map(|(c, to_box, half)| {
-                    let local = *to_box * Vector::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+                    let w = Vector::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+                    let local = *to_box * w;
+                    // Behind the box's back face (or anywhere around a box that does not
+                    // travel horizontally) the tool cannot reach a grain soon: the shallow
+                    // trailing margin applies.
+                    let trailing = !sweeping
+                        && travel.is_none_or(|u| {
+                            let back = (*to_box * Vector::new(u[0], u[1], 0.0)).abs();
+                            let reach = back.x * half[0] + back.y * half[1] + back.z * half[2];
+                            w.x * u[0] + w.y * u[1] < -reach
+                        });
+                    let side = if trailing { trailing_scale } else { 1.0 };
                     // Below a box the tool can only come down on a grain, at most v̄_z per
                     // step, so the window reaches less far: the vertical gap counts scaled up.
                     let below = local.z < -half[2];
                     let out = Vector::new(
-                        (local.x.abs() - half[0]).max(0.0),
-                        (local.y.abs() - half[1]).max(0.0),
-                        (local.z.abs() - half[2]).max(0.0) * if below { below_scale } else { 1.0 },
+                        (local.x.abs() - half[0]).max(0.0) * side,
+                        (local.y.abs() - half[1]).max(0.0) * side,
+                        (local.z.abs() - half[2]).max(0.0)
+                            * if below { below_scale.max(side) } else { side },
                     );
                     out.length()
                 })

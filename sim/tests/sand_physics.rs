@@ -248,9 +248,9 @@ fn pushing_moves_the_contour_by_the_push_and_piles_sand_ahead() {
     assert_no_grain_lost(&w);
 }
 
-#[test]
-fn tapping_lowers_the_local_height() {
-    let initial = InitialSand::Piles {
+/// A wide pile on a thin base, the tapping tests' sand.
+fn tap_pile() -> InitialSand {
+    InitialSand::Piles {
         region: RegionM {
             x_m: [-0.07, 0.03],
             y_m: [-0.05, 0.05],
@@ -261,8 +261,12 @@ fn tapping_lowers_the_local_height() {
             radius_m: 0.04,
             height_m: 0.035,
         }],
-    };
-    let mut w = world(&initial, BOX, true, SimConfig::default());
+    }
+}
+
+#[test]
+fn tapping_lowers_the_local_height() {
+    let mut w = world(&tap_pile(), BOX, true, SimConfig::default());
     let half = ToolShape::default().tip_half_extents_m;
     let spot = |w: &SandWorld| {
         w.heightmap(0.002)
@@ -297,23 +301,17 @@ fn mean_heightmap(maps: &[sandservo_sim::Heightmap]) -> sandservo_sim::Heightmap
     mean
 }
 
-#[test]
-fn the_activity_window_agrees_with_all_dynamic_physics() {
-    // A push is chaotic: nudging one grain by 1 um changes the outcome by ~1.8 mm RMS even with
-    // every grain dynamic. So the window is judged on what it could change systematically: the
-    // mean heightmap over three runs whose initial states differ by a 1-2 um nudge.
-    let push = ScriptedAction::Push {
-        from_m: [0.04, 0.01],
-        to_m: [-0.03, 0.01],
-        yaw_rad: 0.0,
-    };
+/// RMS difference, m, between the mean heightmaps of `action` run with the activity window and
+/// with every grain dynamic, over three initial states nudged by 0, 1 and 2 um (printed with
+/// the single-run difference and the chaos floor).
+fn window_vs_all_dynamic_m(what: &str, initial: &InitialSand, action: &ScriptedAction) -> f64 {
     let run = |all_dynamic: bool, nudge_m: f64| {
         let config = SimConfig {
             all_dynamic,
             ..SimConfig::default()
         };
-        let mut w = world_nudged(&bed(0.02), BOX, true, config, nudge_m);
-        run_action(&mut w, &push, &params()).expect("push runs");
+        let mut w = world_nudged(initial, BOX, true, config, nudge_m);
+        run_action(&mut w, action, &params()).expect("action runs");
         assert_no_grain_lost(&w);
         w.heightmap(0.002)
     };
@@ -326,11 +324,37 @@ fn the_activity_window_agrees_with_all_dynamic_physics() {
         .rms_difference_m(&mean_heightmap(&dynamic))
         .expect("same grid");
     eprintln!(
-        "window vs all-dynamic: mean of 3 runs {:.2} mm RMS (single runs {:.2} mm; \
+        "{what}: window vs all-dynamic: mean of 3 runs {:.2} mm RMS (single runs {:.2} mm; \
          all-dynamic vs itself with a 1 um nudge {:.2} mm)",
         rms * 1e3,
         single * 1e3,
         floor * 1e3
     );
+    rms
+}
+
+#[test]
+fn the_activity_window_agrees_with_all_dynamic_physics() {
+    // A push is chaotic: nudging one grain by 1 um changes the outcome by ~1.8 mm RMS even with
+    // every grain dynamic. So the window is judged on what it could change systematically: the
+    // mean heightmap over three runs whose initial states differ by a 1-2 um nudge.
+    let push = ScriptedAction::Push {
+        from_m: [0.04, 0.01],
+        to_m: [-0.03, 0.01],
+        yaw_rad: 0.0,
+    };
+    let rms = window_vs_all_dynamic_m("push", &bed(0.02), &push);
+    assert!(rms < 0.002, "RMS {rms} m");
+}
+
+#[test]
+fn the_activity_window_agrees_with_all_dynamic_physics_for_a_tap() {
+    // The window is shallow below a descending tool and behind a rising one: the sand a tap
+    // displaces and the hole it leaves must come out as with every grain dynamic.
+    let tap = ScriptedAction::Tap {
+        at_m: [-0.02, 0.0],
+        bottom_z_m: 0.012,
+    };
+    let rms = window_vs_all_dynamic_m("tap", &tap_pile(), &tap);
     assert!(rms < 0.002, "RMS {rms} m");
 }

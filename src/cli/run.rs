@@ -271,6 +271,18 @@ pub fn run(args: &Args) -> Result<()> {
         truth.frames_rendered,
         summary.sim_secs
     );
+    if let Some(split) = summary.wall_split() {
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
+        println!(
+            "per iteration (median of {}): {:.2} s wall = physics {} s + rendering {} s + vision {:.3} s + other {:.3} s",
+            split.iterations,
+            split.total_s,
+            opt(split.physics_s),
+            opt(split.render_s),
+            split.vision_s,
+            split.other_s
+        );
+    }
     println!("output: {}", out.display());
     println!("  summary.json, events.jsonl, desired.png, iter_XXX.png (I_k), truth.json");
     if summary.termination.rule == StopRule::Aborted {

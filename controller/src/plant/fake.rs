@@ -289,7 +289,7 @@ impl Plant for FakePlant {
             });
         };
         let frame = CameraFrame {
-            image: self.render(px, visible),
+            image: std::sync::Arc::new(self.render(px, visible)),
             time_s,
             sequence,
         };

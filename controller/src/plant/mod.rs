@@ -12,6 +12,8 @@
 //! the CPU allows and are deterministic.
 
 use image::RgbImage;
+use std::sync::Arc;
+use std::time::Duration;
 
 pub mod fake;
 #[cfg(feature = "sim")]
@@ -20,8 +22,9 @@ pub mod sim;
 /// One camera image with its capture time.
 #[derive(Debug, Clone)]
 pub struct CameraFrame {
-    /// The RGB image (640 x 480 on the paper's RealSense).
-    pub image: RgbImage,
+    /// The RGB image (640 x 480 on the paper's RealSense). Shared: the controller polls the
+    /// latest frame every control period, and a clone must not copy the pixels.
+    pub image: Arc<RgbImage>,
     /// Capture time on the plant's clock, seconds.
     pub time_s: f64,
     /// Frame counter, increasing by one per new frame.
@@ -100,6 +103,20 @@ pub enum PlantError {
     },
 }
 
+/// Where a plant's wall-clock time went, cumulative since it was built (benchmarks and
+/// reports; a simulated plant knows this, a real arm does not).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlantWallTimes {
+    /// Stepping the physics, wall.
+    pub physics: Duration,
+    /// Rendering camera frames, wall.
+    pub render: Duration,
+    /// Camera frames rendered.
+    pub frames: u64,
+    /// Of those, frames that had to redraw moved sand (the rest reused the cached sand layer).
+    pub sand_frames: u64,
+}
+
 /// The robot and its camera, as the controller sees them.
 pub trait Plant {
     /// The latest camera frame (a new one arrives at the camera rate, 30 Hz).
@@ -123,4 +140,9 @@ pub trait Plant {
     fn settle(&mut self) -> Result<(), PlantError>;
     /// The plant's clock, seconds.
     fn now_s(&self) -> f64;
+    /// Wall time spent simulating, when the plant is a simulation (`None` on hardware). The
+    /// controller only records it; it never decides anything from it.
+    fn wall_times(&self) -> Option<PlantWallTimes> {
+        None
+    }
 }

@@ -6,11 +6,11 @@
 //! since the last, so the renderer runs only as often as a real RealSense would deliver frames
 //! and only while someone looks. Everything is deterministic for a given scene and seed.
 
-use super::{CameraFrame, Plant, PlantError, VelocityCommand};
+use super::{CameraFrame, Plant, PlantError, PlantWallTimes, VelocityCommand};
 use sandservo_sim::scenario::Scenario;
 use sandservo_sim::world::home_position_m;
 use sandservo_sim::{SandWorld, SimError, ToolCommand, render::Renderer};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Timing of the simulated plant.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,10 +21,10 @@ pub struct SimPlantConfig {
     pub camera_period_s: f64,
     /// Longest wait for the sand to settle before an observation, seconds.
     pub settle_max_s: f64,
-    /// The camera's sand picture is refreshed when some grain has moved more than this since
-    /// it was last drawn, metres. 0.15 mm is a quarter pixel at 0.4 m (615 px focal length):
-    /// below that a RealSense image cannot show the motion, and the renderer reuses its cached
-    /// sand layer instead of re-splatting creeping grains every frame.
+    /// A grain is redrawn at its new place once it has moved more than this since it was
+    /// last drawn, metres. 0.15 mm is a quarter pixel at 0.4 m (615 px focal length): below
+    /// that a RealSense image cannot show the motion, and the renderer reuses its cached sand
+    /// layer instead of re-rendering creeping grains every frame.
     pub redraw_motion_m: f64,
 }
 
@@ -39,18 +39,8 @@ impl Default for SimPlantConfig {
     }
 }
 
-/// Where the simulated plant's wall time went.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct SimPlantTimes {
-    /// Physics (stepping the world), wall.
-    pub physics: Duration,
-    /// Rendering camera frames, wall.
-    pub render: Duration,
-    /// Frames rendered.
-    pub frames: u64,
-    /// Of those, frames whose sand layer had to be re-rendered (the rest reused it).
-    pub sand_frames: u64,
-}
+/// Where the simulated plant's wall time went (the trait's [`PlantWallTimes`]).
+pub type SimPlantTimes = PlantWallTimes;
 
 /// The simulator as a plant.
 pub struct SimPlant {
@@ -132,26 +122,33 @@ impl SimPlant {
         let t = Instant::now();
         let centers = self.world.grain_centers_m();
         let limit2 = (self.config.redraw_motion_m as f32).powi(2);
-        let moved = centers.len() != self.drawn_centers_m.len()
-            || centers.iter().zip(&self.drawn_centers_m).any(|(a, b)| {
-                (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2) > limit2
-            });
-        if moved {
+        if centers.len() == self.drawn_centers_m.len() {
+            // Each grain is redrawn where it is once it has moved visibly; the renderer then
+            // re-renders only the part of the picture those grains cover.
+            for (drawn, now) in self.drawn_centers_m.iter_mut().zip(centers) {
+                let d2 = (drawn[0] - now[0]).powi(2)
+                    + (drawn[1] - now[1]).powi(2)
+                    + (drawn[2] - now[2]).powi(2);
+                if d2 > limit2 {
+                    *drawn = *now;
+                }
+            }
+        } else {
             self.drawn_centers_m.clear();
             self.drawn_centers_m.extend_from_slice(centers);
         }
         let mut view = self.world.view();
         view.grains.centers_m = &self.drawn_centers_m;
-        let frame = self
+        let rgb = self
             .renderer
-            .render(&view)
+            .render_colour(&view)
             .map_err(|e| PlantError::Sim(e.to_string()))?;
         self.times.render += t.elapsed();
         self.times.frames += 1;
         self.times.sand_frames += u64::from(self.renderer.last_stats().sand_rendered);
         let sequence = self.frame.as_ref().map_or(0, |f| f.sequence + 1);
         Ok(CameraFrame {
-            image: frame.rgb,
+            image: std::sync::Arc::new(rgb),
             time_s: self.clock_s,
             sequence,
         })
@@ -240,5 +237,9 @@ impl Plant for SimPlant {
 
     fn now_s(&self) -> f64 {
         self.clock_s
+    }
+
+    fn wall_times(&self) -> Option<PlantWallTimes> {
+        Some(self.times)
     }
 }

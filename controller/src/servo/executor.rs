@@ -119,6 +119,15 @@ pub struct LegReport {
     pub final_error_px: Option<f64>,
     /// Tool height at the end, m.
     pub final_height_m: f64,
+    /// Wall time of the leg, s.
+    #[serde(default)]
+    pub wall_s: f64,
+    /// Of it, the plant stepping physics (a simulated plant), s.
+    #[serde(default)]
+    pub physics_s: Option<f64>,
+    /// Of it, the plant rendering camera frames (a simulated plant), s.
+    #[serde(default)]
+    pub render_s: Option<f64>,
 }
 
 /// What a plan did.
@@ -130,6 +139,9 @@ pub struct ExecutionReport {
     pub start_s: f64,
     /// Plant time at the end, s.
     pub end_s: f64,
+    /// Wall time spent detecting the tool in camera frames, s.
+    #[serde(default)]
+    pub detect_wall_s: f64,
 }
 
 impl ExecutionReport {
@@ -161,6 +173,8 @@ struct Tracker {
     last_seen_s: f64,
     last_centroid_px: Option<[f64; 2]>,
     initial_yaw_rad: Option<f64>,
+    /// Wall time spent in tool detection.
+    detect_wall: std::time::Duration,
 }
 
 impl Executor {
@@ -215,16 +229,27 @@ impl Executor {
             last_seen_s: start_s,
             last_centroid_px: None,
             initial_yaw_rad: None,
+            detect_wall: std::time::Duration::ZERO,
         };
         let mut report = ExecutionReport {
             legs: Vec::with_capacity(plan.legs.len()),
             start_s,
             end_s: start_s,
+            detect_wall_s: 0.0,
         };
         for leg in &plan.legs {
-            report.legs.push(self.run_leg(plant, leg, &mut tracker)?);
+            let wall0 = std::time::Instant::now();
+            let plant0 = plant.wall_times();
+            let mut leg_report = self.run_leg(plant, leg, &mut tracker)?;
+            leg_report.wall_s = wall0.elapsed().as_secs_f64();
+            if let (Some(a), Some(b)) = (plant0, plant.wall_times()) {
+                leg_report.physics_s = Some((b.physics.saturating_sub(a.physics)).as_secs_f64());
+                leg_report.render_s = Some((b.render.saturating_sub(a.render)).as_secs_f64());
+            }
+            report.legs.push(leg_report);
         }
         report.end_s = plant.now_s();
+        report.detect_wall_s = tracker.detect_wall.as_secs_f64();
         Ok(report)
     }
 
@@ -313,6 +338,9 @@ impl Executor {
                     final_px: tracker.last_centroid_px,
                     final_error_px: xy_error_px,
                     final_height_m: height_m,
+                    wall_s: 0.0,
+                    physics_s: None,
+                    render_s: None,
                 });
             }
             if now_s - start_s > p.leg_timeout_s {
@@ -373,13 +401,13 @@ impl Executor {
             return Ok(());
         }
         tracker.last_sequence = Some(frame.sequence);
-        let detection =
-            self.vision
-                .detect_tool(&frame.image)
-                .map_err(|e| ServoError::Detection {
-                    leg,
-                    message: e.to_string(),
-                })?;
+        let t = std::time::Instant::now();
+        let detection = self.vision.detect_tool(&frame.image);
+        tracker.detect_wall += t.elapsed();
+        let detection = detection.map_err(|e| ServoError::Detection {
+            leg,
+            message: e.to_string(),
+        })?;
         if let Some(c) = detection.centroid_px() {
             // Seen at the frame's capture time (never later than now).
             tracker.last_seen_s = tracker.last_seen_s.max(frame.time_s.min(now_s));

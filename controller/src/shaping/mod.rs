@@ -24,6 +24,7 @@
 //! seeded with the run's seed, consumed in a fixed order; given a deterministic plant, the same
 //! seed gives the same actions and the same `e_k`. Wall times are recorded but never decide.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use image::RgbImage;
@@ -31,7 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ControllerError, Result};
 use crate::params::Params;
-use crate::plant::{CameraFrame, Plant};
+use crate::plant::{CameraFrame, Plant, PlantWallTimes};
 use crate::policy::{
     ActionSelector, AutoSelector, Choice, InteractiveSelector, Operator, Orientation, PushModel,
     PushOutcome, PushPolicy, ScheduleSelector, SelectionContext, TapOutcome, TerminalOperator,
@@ -43,8 +44,8 @@ use crate::{SeededRng, seeded_rng};
 use sandservo_scenes::{ActionKind, Protocol, PushStrategy, Scene, Selection, TerminationRule};
 
 pub use record::{
-    ActionRecord, Event, EventKind, FolderRecorder, IterationRecord, MemoryRecorder, NullRecorder,
-    PushRecord, Recorder, RunSummary, Termination, WallTimes,
+    ActionRecord, Event, EventKind, FolderRecorder, IterationRecord, IterationWallSplit,
+    MemoryRecorder, NullRecorder, PushRecord, Recorder, RunSummary, Termination, WallTimes,
 };
 pub use termination::{RuleFiring, StopRule, TerminationConfig, TerminationMonitor};
 
@@ -181,7 +182,9 @@ struct RunState<'r> {
     iterations: Vec<IterationRecord>,
     actions: Vec<ActionRecord>,
     /// The iteration in progress, and its image.
-    current: Option<(IterationRecord, RgbImage)>,
+    current: Option<(IterationRecord, Arc<RgbImage>)>,
+    /// The plant's wall times when the iteration in progress started.
+    plant_wall0: Option<PlantWallTimes>,
     k: u32,
 }
 
@@ -196,9 +199,19 @@ impl RunState<'_> {
     }
 
     /// Records the iteration in progress, if any.
-    fn close_iteration(&mut self, sim_end_s: f64, note: Option<String>) -> Result<(), Fail> {
+    fn close_iteration(
+        &mut self,
+        sim_end_s: f64,
+        plant_wall: Option<PlantWallTimes>,
+        note: Option<String>,
+    ) -> Result<(), Fail> {
         if let Some((mut rec, image)) = self.current.take() {
             rec.sim_end_s = sim_end_s;
+            if let (Some(a), Some(b)) = (self.plant_wall0, plant_wall) {
+                rec.wall.physics_s = Some(b.physics.saturating_sub(a.physics).as_secs_f64());
+                rec.wall.render_s = Some(b.render.saturating_sub(a.render).as_secs_f64());
+                rec.wall.frames = Some([b.frames - a.frames, b.sand_frames - a.sand_frames]);
+            }
             if note.is_some() {
                 rec.note = note;
             }
@@ -314,6 +327,7 @@ impl Shaper {
             iterations: Vec::new(),
             actions: Vec::new(),
             current: None,
+            plant_wall0: None,
             k: 0,
         };
         let result = self.run_inner(plant, &desired_frame, &mut state, sim0_s);
@@ -335,7 +349,7 @@ impl Shaper {
                     Err(Fail::Record(e)) => return Err(e),
                     _ => {
                         if let Err(Fail::Record(e)) =
-                            state.close_iteration(now_s, Some(reason.clone()))
+                            state.close_iteration(now_s, plant.wall_times(), Some(reason.clone()))
                         {
                             return Err(e);
                         }
@@ -439,13 +453,16 @@ impl Shaper {
     ) -> Result<Option<Termination>, Fail> {
         let k = state.k;
         let sim_start_s = plant.now_s();
+        state.plant_wall0 = plant.wall_times();
         let t = Instant::now();
         let frame = self.observe(plant)?;
+        let t_vision = Instant::now();
         let current = self.vision.frame(&frame.image)?;
         let error = self.vision.image_error(&current, desired)?;
         let tool_px = current.tool().centroid_px();
         let mut wall = WallTimes {
             observe_s: t.elapsed().as_secs_f64(),
+            vision_s: t_vision.elapsed().as_secs_f64(),
             ..WallTimes::default()
         };
         state.current = Some((
@@ -490,7 +507,7 @@ impl Shaper {
                     f.previous_error.unwrap_or(f64::NAN)
                 ),
             };
-            state.close_iteration(now_s, None)?;
+            state.close_iteration(now_s, plant.wall_times(), None)?;
             return Ok(Some(Termination {
                 rule: f.rule,
                 k,
@@ -515,7 +532,7 @@ impl Shaper {
                 if let Some((rec, _)) = state.current.as_mut() {
                     rec.selected = Some(selected);
                 }
-                state.close_iteration(now_s, Some("operator stop".into()))?;
+                state.close_iteration(now_s, plant.wall_times(), Some("operator stop".into()))?;
                 return Ok(Some(Termination {
                     rule: StopRule::Operator,
                     k,
@@ -525,7 +542,7 @@ impl Shaper {
             Choice::Tap => match decide_tap(&self.vision, &current, desired, &mut state.rng)? {
                 TapOutcome::Tap { action, target } => (action, None, None, Some(target)),
                 TapOutcome::Nothing { reason } => {
-                    return self.nothing(state, now_s, selected, reason);
+                    return self.nothing(state, plant.wall_times(), now_s, selected, reason);
                 }
             },
             Choice::Push(strategy) => {
@@ -543,7 +560,7 @@ impl Shaper {
                         (choice.action, Some(strategy), Some(record), None)
                     }
                     PushOutcome::Nothing { reason } => {
-                        return self.nothing(state, now_s, selected, reason);
+                        return self.nothing(state, plant.wall_times(), now_s, selected, reason);
                     }
                 }
             }
@@ -566,6 +583,7 @@ impl Shaper {
             approach_px: plan.approach_px,
         };
         wall.decide_s = t.elapsed().as_secs_f64();
+        wall.vision_s += wall.decide_s;
         if let Some((rec, _)) = state.current.as_mut() {
             rec.selected = Some(selected);
             rec.action = Some(action_record.clone());
@@ -585,6 +603,9 @@ impl Shaper {
         let t = Instant::now();
         let report = self.executor.execute(plant, &plan);
         wall.execute_s = t.elapsed().as_secs_f64();
+        if let Ok(r) = &report {
+            wall.vision_s += r.detect_wall_s;
+        }
         if let Some((rec, _)) = state.current.as_mut() {
             rec.wall = wall;
         }
@@ -609,7 +630,7 @@ impl Shaper {
         if let Some((rec, _)) = state.current.as_mut() {
             rec.execution = Some(report);
         }
-        state.close_iteration(end_s, None)?;
+        state.close_iteration(end_s, plant.wall_times(), None)?;
         Ok(None)
     }
 
@@ -617,6 +638,7 @@ impl Shaper {
     fn nothing(
         &self,
         state: &mut RunState<'_>,
+        plant_wall: Option<PlantWallTimes>,
         now_s: f64,
         selected: crate::policy::Selected,
         reason: String,
@@ -632,7 +654,7 @@ impl Shaper {
                 reason: reason.clone(),
             },
         )?;
-        state.close_iteration(now_s, Some(reason.clone()))?;
+        state.close_iteration(now_s, plant_wall, Some(reason.clone()))?;
         Ok(Some(Termination {
             rule: StopRule::NothingToDo,
             k,

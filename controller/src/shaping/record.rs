@@ -64,6 +64,26 @@ pub struct WallTimes {
     pub decide_s: f64,
     /// Planning and executing the action, s.
     pub execute_s: f64,
+    /// Of the three, the vision pipeline: features and `e_k` of `I_k`, the policy, and tool
+    /// detection in every servo frame, s.
+    #[serde(default)]
+    pub vision_s: f64,
+    /// Of the three, the plant stepping physics (a simulated plant; `None` on hardware), s.
+    #[serde(default)]
+    pub physics_s: Option<f64>,
+    /// Of the three, the plant rendering camera frames (a simulated plant), s.
+    #[serde(default)]
+    pub render_s: Option<f64>,
+    /// Camera frames rendered in the iteration, and how many redrew moved sand.
+    #[serde(default)]
+    pub frames: Option<[u64; 2]>,
+}
+
+impl WallTimes {
+    /// Observe + decide + execute, s.
+    pub fn total_s(&self) -> f64 {
+        self.observe_s + self.decide_s + self.execute_s
+    }
 }
 
 /// One iteration: the observation `I_k`, `e_k`, and the action taken (if any).
@@ -142,6 +162,75 @@ pub struct RunSummary {
     pub config: RunConfig,
     /// The controller parameters used.
     pub params: Params,
+}
+
+/// Medians over the iterations that executed an action (issue 6's benchmark figure: wall
+/// time per iteration, observe + decide + execute, and its split), s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IterationWallSplit {
+    /// Iterations with an action.
+    pub iterations: usize,
+    /// Median of observe + decide + execute.
+    pub total_s: f64,
+    /// Median physics (simulated plants only).
+    pub physics_s: Option<f64>,
+    /// Median rendering (simulated plants only).
+    pub render_s: Option<f64>,
+    /// Median vision (features, `e_k`, policy, tool detection).
+    pub vision_s: f64,
+    /// Median of the rest (recording, servo logic, settling bookkeeping): total minus the
+    /// three, per iteration.
+    pub other_s: f64,
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+impl RunSummary {
+    /// Per-iteration wall-time medians over the iterations that executed an action; `None`
+    /// when none did.
+    pub fn wall_split(&self) -> Option<IterationWallSplit> {
+        let acted: Vec<&WallTimes> = self
+            .iterations
+            .iter()
+            .filter(|it| it.execution.is_some())
+            .map(|it| &it.wall)
+            .collect();
+        let total_s = median(acted.iter().map(|w| w.total_s()).collect())?;
+        let opt = |f: fn(&WallTimes) -> Option<f64>| {
+            let v: Option<Vec<f64>> = acted.iter().map(|w| f(w)).collect();
+            v.and_then(median)
+        };
+        Some(IterationWallSplit {
+            iterations: acted.len(),
+            total_s,
+            physics_s: opt(|w| w.physics_s),
+            render_s: opt(|w| w.render_s),
+            vision_s: median(acted.iter().map(|w| w.vision_s).collect()).unwrap_or(0.0),
+            other_s: median(
+                acted
+                    .iter()
+                    .map(|w| {
+                        w.total_s()
+                            - w.vision_s
+                            - w.physics_s.unwrap_or(0.0)
+                            - w.render_s.unwrap_or(0.0)
+                    })
+                    .collect(),
+            )
+            .unwrap_or(0.0),
+        })
+    }
 }
 
 /// What happened.

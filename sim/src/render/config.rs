@@ -159,6 +159,12 @@ pub struct RenderConfig {
     /// camera sees deep through gaps), and it saves little, since the splat visits grains
     /// nearest first and rejects hidden pixels before any square root.
     pub cull_depth_radii: f32,
+    /// Re-render only the part of the cached sand layer that the grains which moved can
+    /// change (on by default; bit for bit the same image as a whole re-render). During a push
+    /// that is a fifth of the frame or less; off, every change re-splats and re-lights all of
+    /// it (the benchmark's reference). Burial culling needs the whole pile, so with a finite
+    /// [`RenderConfig::cull_depth_radii`] the layer is always re-rendered whole.
+    pub incremental_sand: bool,
 }
 
 impl Default for RenderConfig {
@@ -169,6 +175,7 @@ impl Default for RenderConfig {
             lighting: Lighting::default(),
             effects: CameraEffects::default(),
             cull_depth_radii: f32::INFINITY,
+            incremental_sand: true,
         }
     }
 }

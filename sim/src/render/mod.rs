@@ -15,7 +15,7 @@
 //! ```text
 //! box changed?   [box + table -> geometry G-buffer] -> its depth read back to the CPU
 //! sand changed?  CPU splat, merged with that depth -> upload -> [relief, 1/8 res] -> [shade]
-//!                -> static layer
+//!                -> static layer (only the rectangles the moved grains can change)
 //! every frame:   copy static layer -> [tool] -> ([camera effects]) -> copy -> map -> RGB8 + depth
 //! ```
 //!
@@ -33,6 +33,7 @@ pub use renderer::{DepthImage, Frame, RenderStats, Renderer};
 
 mod adapter;
 mod config;
+mod dirty;
 mod error;
 pub mod fixtures;
 mod geometry;

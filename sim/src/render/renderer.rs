@@ -2,11 +2,12 @@
 
 use super::adapter::{self, AdapterSummary, Gpu};
 use super::config::RenderConfig;
+use super::dirty::{self, DirtyRegion, ReliefModel};
 use super::error::{RenderError, gpu, invalid_view};
 use super::geometry::{self, Vertex};
 use super::pipelines::{self as pl, Pipelines};
 use super::readback::{self, ReadbackBuffer};
-use super::splat::{self, GrainLayer, SplatCamera, SplatScratch};
+use super::splat::{self, GrainLayer, PixelRect, SplatCamera, SplatScratch};
 use crate::camera::Camera;
 use crate::view::{SandboxView, SceneView};
 use image::{ImageBuffer, Luma, RgbImage};
@@ -39,6 +40,22 @@ pub struct RenderStats {
     pub frame_index: u64,
     /// CPU time of the grain splat, milliseconds (0 when the layer was reused).
     pub splat_ms: f32,
+    /// Pixels of the sand layer re-lit (the whole image for a whole re-render, 0 when the
+    /// layer was reused).
+    pub sand_pixels: usize,
+}
+
+/// How the cached sand layer is brought up to date.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum SandUpdate {
+    /// It shows the view's sand already.
+    Keep,
+    /// Only grains the camera does not see changed: remember them, draw nothing.
+    KeyOnly,
+    /// Re-render everything.
+    Whole,
+    /// Re-render these rectangles.
+    Region(DirtyRegion),
 }
 
 /// The uniforms every shader sees (`Globals` in `common.wgsl`; same layout).
@@ -208,6 +225,8 @@ pub struct Renderer {
     geometry_for: Option<SandboxView>,
     /// The geometry G-buffer's depth on the CPU, merged with the grains by the splat.
     geo_depth_cpu: Vec<f32>,
+    /// The relief pass's uniforms, for the CPU bound of its dirty texels.
+    relief_model: ReliefModel,
     frame_index: u64,
     stats: RenderStats,
 }
@@ -379,7 +398,22 @@ impl Renderer {
         let tool_vertices = vertex_buffer(tool_capacity, "tool mesh");
         let colour_readback = ReadbackBuffer::new(device, w, h, "colour readback");
         let depth_readback = ReadbackBuffer::new(device, w, h, "depth readback");
+        let relief_model = ReliefModel {
+            cam_to_world: globals.cam_to_world,
+            view: globals.view,
+            intrinsics: globals.intrinsics,
+            light_dir: [
+                globals.light_dir[0],
+                globals.light_dir[1],
+                globals.light_dir[2],
+            ],
+            camera_height_m: globals.occlusion[3],
+            width: w as usize,
+            height: h as usize,
+            step: pl::RELIEF_STEP_PX as usize,
+        };
         Renderer {
+            relief_model,
             splat_camera: SplatCamera::new(camera),
             camera: camera.clone(),
             config,
@@ -505,12 +539,31 @@ impl Renderer {
 
     /// Renders what the camera sees: colour and z-depth, read back to the CPU.
     pub fn render(&mut self, view: &SceneView<'_>) -> Result<Frame, RenderError> {
+        let (rgb, depth) = self.render_checked(view, true)?;
+        let (w, h) = (self.camera.width_px(), self.camera.height_px());
+        Ok(Frame {
+            rgb,
+            depth_m: depth.unwrap_or_else(|| DepthImage::new(w, h)),
+        })
+    }
+
+    /// Renders the colour image only (what the controller's camera gives): the same pixels
+    /// as [`Renderer::render`], without reading the depth back.
+    pub fn render_colour(&mut self, view: &SceneView<'_>) -> Result<RgbImage, RenderError> {
+        Ok(self.render_checked(view, false)?.0)
+    }
+
+    fn render_checked(
+        &mut self,
+        view: &SceneView<'_>,
+        want_depth: bool,
+    ) -> Result<(RgbImage, Option<DepthImage>), RenderError> {
         validate(view)?;
         let scope = self
             .gpu
             .device
             .push_error_scope(wgpu::ErrorFilter::Validation);
-        let result = self.render_inner(view);
+        let result = self.render_inner(view, want_depth);
         let error = pollster::block_on(scope.pop());
         let result = match (result, error) {
             (_, Some(e)) => Err(gpu("rendering", e)),
@@ -524,29 +577,117 @@ impl Renderer {
         result
     }
 
-    fn render_inner(&mut self, view: &SceneView<'_>) -> Result<Frame, RenderError> {
-        let sand_rendered = !self.has_static || !self.cached.matches(view);
+    /// Decides how much of the sand layer `view` needs re-rendered.
+    fn plan_sand_update(&self, view: &SceneView<'_>, geometry_changed: bool) -> SandUpdate {
+        if !self.has_static || geometry_changed {
+            return SandUpdate::Whole;
+        }
+        if self.cached.matches(view) {
+            return SandUpdate::Keep;
+        }
+        let same_frame = self.cached.sandbox == Some(view.sandbox)
+            && self.cached.radius_bits == view.grains.radius_m.to_bits();
+        if !self.config.incremental_sand || self.config.cull_depth_radii.is_finite() || !same_frame
+        {
+            return SandUpdate::Whole;
+        }
+        let r = view.grains.radius_m * self.config.appearance.grain_radius_scale;
+        let Some((splat_rect, min_depth_m)) = dirty::changed_pixels(
+            &self.splat_camera,
+            &self.cached.centers,
+            view.grains.centers_m,
+            &self.cached.albedo,
+            view.grains.albedo,
+            r,
+        ) else {
+            return SandUpdate::Whole;
+        };
+        if splat_rect.is_empty() {
+            return SandUpdate::KeyOnly;
+        }
+        let (w, h) = (
+            self.camera.width_px() as usize,
+            self.camera.height_px() as usize,
+        );
+        let reach = splat::occlusion_reach_px(&self.splat_camera, r, min_depth_m);
+        let merged = splat_rect.grown(reach, w, h);
+        // Past half the image a whole re-render costs about the same and needs no bounds.
+        if 2 * merged.area() > w * h {
+            return SandUpdate::Whole;
+        }
+        SandUpdate::Region(DirtyRegion {
+            splat: splat_rect,
+            merged,
+            // Filled in once the new surface depth is known.
+            relief: PixelRect::full(0, 0),
+            shade: merged,
+        })
+    }
+
+    fn render_inner(
+        &mut self,
+        view: &SceneView<'_>,
+        want_depth: bool,
+    ) -> Result<(RgbImage, Option<DepthImage>), RenderError> {
         // The box and table change far more rarely than the sand: their G-buffer is kept.
         let geometry_changed = self.geometry_for != Some(view.sandbox);
         if geometry_changed {
             self.render_geometry(&view.sandbox)?;
         }
+        let mut update = self.plan_sand_update(view, geometry_changed);
+        let (w, h) = (self.camera.width_px(), self.camera.height_px());
         let mut splat_ms = 0.0;
+        let params = splat::SplatParams {
+            cull_depth_radii: self.config.cull_depth_radii,
+            radius_scale: self.config.appearance.grain_radius_scale,
+        };
+        let t = std::time::Instant::now();
+        match &mut update {
+            SandUpdate::Keep | SandUpdate::KeyOnly => {}
+            SandUpdate::Whole => {
+                splat::splat(
+                    &self.splat_camera,
+                    &view.grains,
+                    params,
+                    &self.geo_depth_cpu,
+                    &mut self.layer,
+                    &mut self.scratch,
+                );
+            }
+            SandUpdate::Region(region) => {
+                splat::splat_region(
+                    &self.splat_camera,
+                    &view.grains,
+                    params,
+                    &self.geo_depth_cpu,
+                    &mut self.layer,
+                    &mut self.scratch,
+                    region.splat,
+                    region.merged,
+                );
+                region.relief = self.relief_model.dirty_texels(
+                    &self.layer.depth_m,
+                    region.merged,
+                    view.grains.radius_m.max(1e-4),
+                );
+                region.shade = region
+                    .merged
+                    .union(&self.relief_model.pixels_reading(region.relief));
+            }
+        }
+        let sand_pixels = match update {
+            SandUpdate::Keep | SandUpdate::KeyOnly => 0,
+            SandUpdate::Whole => (w * h) as usize,
+            SandUpdate::Region(r) => r.shade.area(),
+        };
+        let sand_rendered = sand_pixels > 0;
         if sand_rendered {
-            let t = std::time::Instant::now();
-            splat::splat(
-                &self.splat_camera,
-                &view.grains,
-                splat::SplatParams {
-                    cull_depth_radii: self.config.cull_depth_radii,
-                    radius_scale: self.config.appearance.grain_radius_scale,
-                },
-                &self.geo_depth_cpu,
-                &mut self.layer,
-                &mut self.scratch,
-            );
             splat_ms = t.elapsed().as_secs_f32() * 1e3;
-            self.upload_grain_layer();
+            let rect = match update {
+                SandUpdate::Region(r) => r.merged,
+                _ => PixelRect::full(w as usize, h as usize),
+            };
+            self.upload_grain_layer(rect);
             self.globals.occlusion[2] = view.grains.radius_m.max(1e-4);
         }
         let effects = self.config.effects.any();
@@ -563,11 +704,13 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
-        if sand_rendered {
-            self.encode_static(&mut encoder);
+        match update {
+            SandUpdate::Whole => self.encode_static(&mut encoder, None),
+            SandUpdate::Region(r) => self.encode_static(&mut encoder, Some(r)),
+            SandUpdate::Keep | SandUpdate::KeyOnly => {}
         }
         self.encode_frame(&mut encoder, effects);
-        // Copy both outputs into mappable buffers in the same submission.
+        // Copy the outputs into mappable buffers in the same submission.
         let colour = if effects {
             &self.fx_colour
         } else {
@@ -575,35 +718,36 @@ impl Renderer {
         };
         self.colour_readback
             .copy_from(&mut encoder, &colour.texture);
-        self.depth_readback
-            .copy_from(&mut encoder, &self.out_depth.texture);
+        if want_depth {
+            self.depth_readback
+                .copy_from(&mut encoder, &self.out_depth.texture);
+        }
         let submission = self.gpu.queue.submit([encoder.finish()]);
 
-        let (w, h) = (self.camera.width_px(), self.camera.height_px());
         let mut rgb = RgbImage::new(w, h);
-        let mut depth = DepthImage::new(w, h);
+        let mut depth = DepthImage::new(if want_depth { w } else { 0 }, h);
         let row_rgb = 3 * w as usize;
         let row_depth = w as usize;
-        readback::read_all(
-            &self.gpu.device,
-            submission,
-            &[&self.colour_readback, &self.depth_readback],
-            |buf, j, row| {
-                if buf == 0 {
-                    let dst = &mut rgb.as_mut()[j * row_rgb..(j + 1) * row_rgb];
-                    for (d, s) in dst.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
-                        d.copy_from_slice(&s[..3]);
-                    }
-                } else {
-                    let dst = &mut depth.as_mut()[j * row_depth..(j + 1) * row_depth];
-                    for (d, s) in dst.iter_mut().zip(row.chunks_exact(4)) {
-                        *d = f32::from_le_bytes([s[0], s[1], s[2], s[3]]);
-                    }
+        let buffers: &[&ReadbackBuffer] = if want_depth {
+            &[&self.colour_readback, &self.depth_readback]
+        } else {
+            &[&self.colour_readback]
+        };
+        readback::read_all(&self.gpu.device, submission, buffers, |buf, j, row| {
+            if buf == 0 {
+                let dst = &mut rgb.as_mut()[j * row_rgb..(j + 1) * row_rgb];
+                for (d, s) in dst.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
+                    d.copy_from_slice(&s[..3]);
                 }
-            },
-        )?;
+            } else {
+                let dst = &mut depth.as_mut()[j * row_depth..(j + 1) * row_depth];
+                for (d, s) in dst.iter_mut().zip(row.chunks_exact(4)) {
+                    *d = f32::from_le_bytes([s[0], s[1], s[2], s[3]]);
+                }
+            }
+        })?;
 
-        if sand_rendered {
+        if update != SandUpdate::Keep {
             self.cached.store(view);
             self.has_static = true;
         }
@@ -617,26 +761,26 @@ impl Renderer {
             grains_total: view.grains.centers_m.len(),
             frame_index: self.frame_index,
             splat_ms,
+            sand_pixels,
         };
         self.frame_index = self.frame_index.wrapping_add(1);
-        Ok(Frame {
-            rgb,
-            depth_m: depth,
-        })
+        Ok((rgb, want_depth.then_some(depth)))
     }
 
-    fn upload_grain_layer(&self) {
-        let (w, h) = (self.camera.width_px(), self.camera.height_px());
+    /// Uploads `rect` of the splatted layer (surface depth and packed grain data).
+    fn upload_grain_layer(&self, rect: PixelRect) {
+        let w = self.camera.width_px();
         let size = wgpu::Extent3d {
-            width: w,
-            height: h,
+            width: (rect.u1 - rect.u0) as u32,
+            height: (rect.v1 - rect.v0) as u32,
             depth_or_array_layers: 1,
         };
-        // Uploads need no row padding (only buffer<->texture copies do).
+        // Uploads need no row padding (only buffer<->texture copies do): the rectangle is read
+        // out of the whole row-major layer.
         let layout = wgpu::TexelCopyBufferLayout {
-            offset: 0,
+            offset: 4 * (rect.v0 as u64 * u64::from(w) + rect.u0 as u64),
             bytes_per_row: Some(4 * w),
-            rows_per_image: Some(h),
+            rows_per_image: Some(size.height),
         };
         for (texture, bytes) in [
             (
@@ -652,7 +796,11 @@ impl Renderer {
                 wgpu::TexelCopyTextureInfo {
                     texture,
                     mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
+                    origin: wgpu::Origin3d {
+                        x: rect.u0 as u32,
+                        y: rect.v0 as u32,
+                        z: 0,
+                    },
                     aspect: wgpu::TextureAspect::All,
                 },
                 bytes,
@@ -782,22 +930,30 @@ impl Renderer {
         Ok(())
     }
 
-    fn encode_static(&self, encoder: &mut wgpu::CommandEncoder) {
+    /// Records the relief and shading passes: full-screen, or (`region`) scissored to its
+    /// rectangles over the previous layer.
+    fn encode_static(&self, encoder: &mut wgpu::CommandEncoder, region: Option<DirtyRegion>) {
         // Full-screen passes: the relief terms at an eighth of the resolution, then the light.
-        for (label, pipeline, group, targets) in [
+        let relief_clear = region.is_none().then_some(wgpu::Color::BLACK);
+        for (label, pipeline, group, targets, scissor) in [
             (
                 "relief",
                 &self.pipelines.relief,
                 &self.relief_group,
-                vec![attach(&self.relief.view, Some(wgpu::Color::BLACK))],
+                vec![attach(&self.relief.view, relief_clear)],
+                region.map(|r| r.relief),
             ),
             (
                 "shade",
                 &self.pipelines.shade,
                 &self.shade_group,
                 vec![attach(&self.static_colour.view, None)],
+                region.map(|r| r.shade),
             ),
         ] {
+            if scissor.is_some_and(|r| r.is_empty()) {
+                continue;
+            }
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some(label),
                 color_attachments: &targets,
@@ -809,6 +965,14 @@ impl Renderer {
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &self.globals_group, &[]);
             pass.set_bind_group(1, group, &[]);
+            if let Some(r) = scissor {
+                pass.set_scissor_rect(
+                    r.u0 as u32,
+                    r.v0 as u32,
+                    (r.u1 - r.u0) as u32,
+                    (r.v1 - r.v0) as u32,
+                );
+            }
             pass.draw(0..3, 0..1);
         }
     }

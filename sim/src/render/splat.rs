@@ -62,7 +62,7 @@ impl SplatCamera {
         }
     }
 
-    fn to_camera(&self, p: [f32; 3]) -> [f32; 3] {
+    pub(crate) fn to_camera(&self, p: [f32; 3]) -> [f32; 3] {
         let d = [
             p[0] - self.center[0],
             p[1] - self.center[1],
@@ -78,7 +78,80 @@ impl SplatCamera {
     }
 }
 
+/// A rectangle of pixels, `[u0, u1) x [v0, v1)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct PixelRect {
+    pub u0: usize,
+    pub u1: usize,
+    pub v0: usize,
+    pub v1: usize,
+}
+
+impl PixelRect {
+    /// The whole `w x h` image.
+    pub fn full(w: usize, h: usize) -> Self {
+        PixelRect {
+            u0: 0,
+            u1: w,
+            v0: 0,
+            v1: h,
+        }
+    }
+
+    /// Whether it holds no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.u1 <= self.u0 || self.v1 <= self.v0
+    }
+
+    /// Pixels inside.
+    pub fn area(&self) -> usize {
+        if self.is_empty() {
+            0
+        } else {
+            (self.u1 - self.u0) * (self.v1 - self.v0)
+        }
+    }
+
+    /// The smallest rectangle holding both (an empty one is ignored).
+    pub fn union(&self, o: &PixelRect) -> PixelRect {
+        if self.is_empty() {
+            return *o;
+        }
+        if o.is_empty() {
+            return *self;
+        }
+        PixelRect {
+            u0: self.u0.min(o.u0),
+            u1: self.u1.max(o.u1),
+            v0: self.v0.min(o.v0),
+            v1: self.v1.max(o.v1),
+        }
+    }
+
+    /// Grown by `m` pixels on every side, clipped to a `w x h` image.
+    pub fn grown(&self, m: usize, w: usize, h: usize) -> PixelRect {
+        if self.is_empty() {
+            return *self;
+        }
+        PixelRect {
+            u0: self.u0.saturating_sub(m),
+            u1: (self.u1 + m).min(w),
+            v0: self.v0.saturating_sub(m),
+            v1: (self.v1 + m).min(h),
+        }
+    }
+
+    fn intersects_bbox(&self, bb: &[u16; 4]) -> bool {
+        (bb[0] as usize) < self.u1
+            && (bb[1] as usize) >= self.u0
+            && (bb[2] as usize) < self.v1
+            && (bb[3] as usize) >= self.v0
+    }
+}
+
 /// The splatted grain layer merged with the box and table: one entry per pixel, row-major.
+/// The grains-only buffers are kept so that a region can be re-splatted on its own
+/// ([`splat_region`]) with exactly the result of a whole splat.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct GrainLayer {
     /// Z-depth of the surface seen (the nearest grain, or the box and table), metres
@@ -88,6 +161,10 @@ pub(crate) struct GrainLayer {
     /// camera sees only surfaces facing up), occlusion by the neighbouring grains `0..1`,
     /// albedo `/ 2` (at least 1/255: alpha 0 means the pixel is not a grain's).
     pub packed: Vec<u32>,
+    /// Z-depth of the nearest grain alone, metres.
+    grain_depth_m: Vec<f32>,
+    /// Normal and albedo of the nearest grain alone (occlusion bits zero).
+    grain_attr: Vec<u32>,
     /// Grains drawn after culling (for statistics).
     pub drawn: usize,
 }
@@ -120,6 +197,40 @@ pub(crate) struct SplatParams {
     pub radius_scale: f32,
 }
 
+/// The pixel box `[u0, u1, v0, v1]` (inclusive) that a grain of drawn radius `r` centred at
+/// `c` (world) can cover, `None` when it is behind the camera or off the image. The splat
+/// rasterises exactly this box.
+pub(crate) fn grain_pixel_box(cam: &SplatCamera, c: [f32; 3], r: f32) -> Option<[u16; 4]> {
+    let m = cam.to_camera(c);
+    // Also refuses a NaN depth.
+    if m[2].partial_cmp(&(r * 1.01)) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    pixel_box(cam, m, r)
+}
+
+fn pixel_box(cam: &SplatCamera, m: [f32; 3], r: f32) -> Option<[u16; 4]> {
+    let (w, h) = (cam.width, cam.height);
+    let (ulo, uhi) = tangent_extent(m[0], m[2], r);
+    let (vlo, vhi) = tangent_extent(m[1], m[2], r);
+    let u0 = (cam.fx * ulo + cam.cx).ceil().max(0.0);
+    let u1 = (cam.fx * uhi + cam.cx).floor().min(w as f32 - 1.0);
+    let v0 = (cam.fy * vlo + cam.cy).ceil().max(0.0);
+    let v1 = (cam.fy * vhi + cam.cy).floor().min(h as f32 - 1.0);
+    // NaN fails both comparisons: no box.
+    if !(u1 >= u0 && v1 >= v0) {
+        return None;
+    }
+    Some([u0 as u16, u1 as u16, v0 as u16, v1 as u16])
+}
+
+/// The largest distance, in pixels, at which a pixel's grain occlusion reads another pixel
+/// (the taps of step 5 in [`splat_region`]) for grains no nearer than `min_depth_m`.
+pub(crate) fn occlusion_reach_px(cam: &SplatCamera, r: f32, min_depth_m: f32) -> usize {
+    let rho = (cam.fx * r / min_depth_m.max(1e-4)).max(1.5);
+    (rho.round() as usize) + 1
+}
+
 /// Splats `grains` into `out` (resized to the image), in front of `background_depth_m` (the
 /// rasterised box and table, row-major; ignored unless it has one entry per pixel).
 pub(crate) fn splat(
@@ -130,19 +241,69 @@ pub(crate) fn splat(
     out: &mut GrainLayer,
     scratch: &mut SplatScratch,
 ) {
+    let (w, h) = (cam.width, cam.height);
+    let n = w * h;
+    for (buf, fill) in [
+        (&mut out.depth_m, EMPTY_DEPTH_M),
+        (&mut out.grain_depth_m, EMPTY_DEPTH_M),
+    ] {
+        buf.clear();
+        buf.resize(n, fill);
+    }
+    for buf in [&mut out.packed, &mut out.grain_attr] {
+        buf.clear();
+        buf.resize(n, 0);
+    }
+    let full = PixelRect::full(w, h);
+    splat_region(
+        cam,
+        grains,
+        params,
+        background_depth_m,
+        out,
+        scratch,
+        full,
+        full,
+    );
+}
+
+/// Re-splats the pixels of `region` (the grains seen there may have changed) and recomputes
+/// the occlusion and the merge with the background over `merged` (which must hold `region`
+/// grown by [`occlusion_reach_px`]); every other pixel of `out` keeps its value. On a layer
+/// last produced by [`splat`] or this function for the same camera and background, the result
+/// is bit for bit that of a whole [`splat`] of `grains`, provided every pixel whose grains
+/// changed lies in `region`. Burial culling looks at the whole pile: with culling on, only a
+/// whole splat is exact.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn splat_region(
+    cam: &SplatCamera,
+    grains: &GrainsView<'_>,
+    params: SplatParams,
+    background_depth_m: &[f32],
+    out: &mut GrainLayer,
+    scratch: &mut SplatScratch,
+    region: PixelRect,
+    merged: PixelRect,
+) {
     let cull_depth_radii = params.cull_depth_radii;
     let (w, h) = (cam.width, cam.height);
-    out.depth_m.clear();
-    out.depth_m.resize(w * h, EMPTY_DEPTH_M);
-    out.packed.clear();
-    out.packed.resize(w * h, 0);
-    out.drawn = 0;
+    if out.depth_m.len() != w * h {
+        // Not a layer of this camera: do the whole thing.
+        return splat(cam, grains, params, background_depth_m, out, scratch);
+    }
+    // 0. Forget the grains of the region.
+    for v in region.v0..region.v1 {
+        let row = v * w;
+        out.grain_depth_m[row + region.u0..row + region.u1].fill(EMPTY_DEPTH_M);
+        out.grain_attr[row + region.u0..row + region.u1].fill(0);
+    }
     let r_phys = grains.radius_m;
     // The drawn radius; culling works with the physical one.
     let r = r_phys * params.radius_scale;
     let n = grains.centers_m.len();
     if n == 0 || r.is_nan() || r <= 0.0 {
-        merge_background(out, background_depth_m);
+        merge_region(out, background_depth_m, merged, cam, r.max(0.0), w, h);
+        out.drawn = 0;
         return;
     }
 
@@ -192,44 +353,43 @@ pub(crate) fn splat(
         !inner || c[2] >= lowest_top - cull_depth_m
     };
 
-    // 2. Camera-frame centres of the kept grains, nearest first, so later (deeper) grains
-    //    mostly fail the depth test before the square root.
+    // 2. Camera-frame centres and pixel boxes of the kept grains that reach the region,
+    //    nearest first (a stable sort from index order: the same relative order for any
+    //    region), so later (deeper) grains mostly fail the depth test before the square root.
     scratch.cam_centers.clear();
     scratch.order.clear();
+    scratch.bbox.clear();
+    scratch.bbox.resize(n, [0; 4]);
+    let mut drawn = 0;
     for (k, c) in grains.centers_m.iter().enumerate() {
         let m = cam.to_camera(*c);
         scratch.cam_centers.push(m);
         if m[2] > r * 1.01 && visible(c) {
-            scratch.order.push(k as u32);
+            drawn += 1;
+            if let Some(bb) = pixel_box(cam, m, r).filter(|bb| region.intersects_bbox(bb)) {
+                scratch.bbox[k] = bb;
+                scratch.order.push(k as u32);
+            }
         }
     }
     let cc = &scratch.cam_centers;
     scratch
         .order
         .sort_by(|a, b| cc[*a as usize][2].total_cmp(&cc[*b as usize][2]));
-    out.drawn = scratch.order.len();
+    out.drawn = drawn;
 
-    // 3. Bin the grains' pixel boxes into bands of rows.
+    // 3. Bin the grains' pixel boxes (clipped to the region) into bands of rows.
     let n_bands = h.div_ceil(BAND_ROWS);
     scratch.bands.resize_with(n_bands, Vec::new);
     for b in &mut scratch.bands {
         b.clear();
     }
-    scratch.bbox.clear();
-    scratch.bbox.resize(n, [0; 4]);
     for &k in &scratch.order {
-        let m = cc[k as usize];
-        let (ulo, uhi) = tangent_extent(m[0], m[2], r);
-        let (vlo, vhi) = tangent_extent(m[1], m[2], r);
-        let u0 = (cam.fx * ulo + cam.cx).ceil().max(0.0);
-        let u1 = (cam.fx * uhi + cam.cx).floor().min(w as f32 - 1.0);
-        let v0 = (cam.fy * vlo + cam.cy).ceil().max(0.0);
-        let v1 = (cam.fy * vhi + cam.cy).floor().min(h as f32 - 1.0);
-        if u1 < u0 || v1 < v0 {
-            continue;
-        }
-        let bb = [u0 as u16, u1 as u16, v0 as u16, v1 as u16];
-        scratch.bbox[k as usize] = bb;
+        let bb = &mut scratch.bbox[k as usize];
+        bb[0] = bb[0].max(region.u0 as u16);
+        bb[1] = bb[1].min((region.u1 - 1) as u16);
+        bb[2] = bb[2].max(region.v0 as u16);
+        bb[3] = bb[3].min((region.v1 - 1) as u16);
         for band in (bb[2] as usize / BAND_ROWS)..=(bb[3] as usize / BAND_ROWS) {
             scratch.bands[band].push(k);
         }
@@ -241,11 +401,16 @@ pub(crate) fn splat(
     let inv_r = 1.0 / r;
     let bands = &scratch.bands;
     let bbox = &scratch.bbox;
-    out.depth_m
+    let (b0, b1) = (region.v0 / BAND_ROWS, region.v1.div_ceil(BAND_ROWS));
+    out.grain_depth_m[b0 * BAND_ROWS * w..(b1 * BAND_ROWS * w).min(w * h)]
         .par_chunks_mut(BAND_ROWS * w)
-        .zip(out.packed.par_chunks_mut(BAND_ROWS * w))
+        .zip(
+            out.grain_attr[b0 * BAND_ROWS * w..(b1 * BAND_ROWS * w).min(w * h)]
+                .par_chunks_mut(BAND_ROWS * w),
+        )
         .enumerate()
-        .for_each(|(band, (depth, packed))| {
+        .for_each(|(i, (depth, packed))| {
+            let band = b0 + i;
             let row0 = band * BAND_ROWS;
             let rows = depth.len() / w;
             for &k in &bands[band] {
@@ -289,54 +454,65 @@ pub(crate) fn splat(
                 }
             }
         });
+    merge_region(out, background_depth_m, merged, cam, r, w, h);
+}
 
+/// Steps 5 and 6 of the splat over `rect`: the occlusion between grains, then the merge with
+/// the box and table, from the grains-only buffers.
+fn merge_region(
+    out: &mut GrainLayer,
+    background_depth_m: &[f32],
+    rect: PixelRect,
+    cam: &SplatCamera,
+    r: f32,
+    w: usize,
+    h: usize,
+) {
     // 5. Occlusion between grains: 4 taps of a rotated cross a grain radius away (rotated so
     //    the taps do not line up with packed rows); each tap that rises above the point by
     //    its distance or more occludes fully.
-    let depth = &out.depth_m;
+    let depth = &out.grain_depth_m;
+    let attr = &out.grain_attr;
     let fx = cam.fx;
-    out.packed
+    let background = (background_depth_m.len() == w * h).then_some(background_depth_m);
+    let (u0, u1) = (rect.u0, rect.u1);
+    out.depth_m[rect.v0 * w..rect.v1 * w]
         .par_chunks_mut(w)
+        .zip(out.packed[rect.v0 * w..rect.v1 * w].par_chunks_mut(w))
         .enumerate()
-        .for_each(|(v, row)| {
-            for (u, p) in row.iter_mut().enumerate() {
-                let d = depth[v * w + u];
-                if d >= EMPTY_DEPTH_M {
-                    continue;
-                }
-                let rho = (fx * r / d).max(1.5);
-                let (a, b) = ((rho).round() as isize, (0.5 * rho).round() as isize);
-                let inv_rho_m = fx / (rho * 1.118 * d);
-                let mut occ = 0.0;
-                for (du, dv) in [(a, b), (-b, a), (-a, -b), (b, -a)] {
-                    let (uu, vv) = (u as isize + du, v as isize + dv);
-                    if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
-                        continue;
+        .for_each(|(i, (drow, prow))| {
+            let v = rect.v0 + i;
+            for u in u0..u1 {
+                let idx = v * w + u;
+                let d = depth[idx];
+                let mut p = attr[idx];
+                if d < EMPTY_DEPTH_M {
+                    let rho = (fx * r / d).max(1.5);
+                    let (a, b) = ((rho).round() as isize, (0.5 * rho).round() as isize);
+                    let inv_rho_m = fx / (rho * 1.118 * d);
+                    let mut occ = 0.0;
+                    for (du, dv) in [(a, b), (-b, a), (-a, -b), (b, -a)] {
+                        let (uu, vv) = (u as isize + du, v as isize + dv);
+                        if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
+                            continue;
+                        }
+                        let dt = depth[vv as usize * w + uu as usize];
+                        occ += ((d - dt) * inv_rho_m).clamp(0.0, 1.0);
                     }
-                    let dt = depth[vv as usize * w + uu as usize];
-                    occ += ((d - dt) * inv_rho_m).clamp(0.0, 1.0);
+                    let q = (occ * 0.25 * 255.0 + 0.5) as u32;
+                    p |= q.min(255) << 16;
                 }
-                let q = (occ * 0.25 * 255.0 + 0.5) as u32;
-                *p |= q.min(255) << 16;
-            }
-        });
-    merge_background(out, background_depth_m);
-}
-
-/// Where the box or table is nearer than any grain, the surface is theirs: its depth, and no
-/// grain data (alpha 0).
-fn merge_background(out: &mut GrainLayer, background_depth_m: &[f32]) {
-    if background_depth_m.len() != out.depth_m.len() {
-        return;
-    }
-    out.depth_m
-        .par_iter_mut()
-        .zip(out.packed.par_iter_mut())
-        .zip(background_depth_m.par_iter())
-        .for_each(|((d, p), b)| {
-            if *b <= *d {
-                *d = *b;
-                *p = 0;
+                // 6. Where the box or table is nearer than any grain, the surface is theirs:
+                //    its depth, and no grain data (alpha 0).
+                let (mut dd, mut pp) = (d, p);
+                if let Some(bg) = background
+                    && bg[idx] <= d
+                {
+                    dd = bg[idx];
+                    pp = 0;
+                }
+                drow[u] = dd;
+                prow[u] = pp;
             }
         });
 }

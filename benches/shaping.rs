@@ -1,0 +1,119 @@
+//! Wall time per iteration of the closed loop (issue 6; target <= 3 s on one core): observe
+//! (settle, wait for a frame, features and `e_k`), decide (selection and policy), execute
+//! (IBVS over the legs), on the full-size pushing scene `push_c` (~10.5k grains), with its
+//! split between physics, rendering and vision.
+//!
+//! The scene is prepared once (settling and the scripted desired state, not timed), then the
+//! maximum push strategy runs `ITERATIONS` actions under the budget rule (a fixed number of
+//! iterations, whatever `e_k` does), recording nothing to disk. Prints the median of each
+//! part over the iterations, then each iteration and each leg type.
+//!
+//! Run: `cargo bench --bench shaping`; on one core: `taskset -c 0 cargo bench --bench shaping`
+//! (rayon then runs one thread; lavapipe's threads share the core).
+
+use sandservo::controller::Params;
+use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
+use sandservo::controller::shaping::{NullRecorder, RunOptions, Shaper};
+use sandservo::scenes::{PushStrategy, Scene, TerminationRule};
+use sandservo::sim::SimConfig;
+use sandservo::sim::render::RenderConfig;
+use sandservo::sim::scenario;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// Actions timed.
+const ITERATIONS: u32 = 6;
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("shaping bench: {e}");
+    }
+}
+
+fn run() -> Result<(), Box<dyn std::error::Error>> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let scene = Scene::builtin("push_c")?;
+    let t = Instant::now();
+    let prepared = match scenario::prepare(&scene, SimConfig::default(), RenderConfig::default()) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("shaping bench: skipped: {e}");
+            return Ok(());
+        }
+    };
+    let grains = prepared.world.grain_count();
+    let adapter = prepared.renderer.adapter().to_string();
+    let setup_s = t.elapsed().as_secs_f64();
+    let (mut plant, desired) =
+        SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())?;
+    let options = RunOptions {
+        strategy: Some(PushStrategy::Max),
+        max_iterations: Some(ITERATIONS),
+        termination: Some(TerminationRule::Budget),
+        ..RunOptions::default()
+    };
+    let mut shaper = Shaper::from_scene(&scene, Params::default(), &options)?;
+    let summary = shaper.run(&mut plant, &desired, &mut NullRecorder)?;
+    let split = summary
+        .wall_split()
+        .ok_or("no iteration executed an action")?;
+    println!(
+        "shaping bench: push_c, {grains} grains, {threads} core(s) available, adapter {adapter}; \
+         setup {setup_s:.1} s (not timed below)"
+    );
+    let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} s"));
+    println!(
+        "per iteration, median of {}: {:.2} s = physics {} + rendering {} + vision {:.3} s + \
+         other {:.3} s",
+        split.iterations,
+        split.total_s,
+        opt(split.physics_s),
+        opt(split.render_s),
+        split.vision_s,
+        split.other_s
+    );
+    let mut legs: BTreeMap<String, [f64; 5]> = BTreeMap::new();
+    let mut acted = 0;
+    for it in summary.iterations.iter() {
+        let Some(exec) = &it.execution else { continue };
+        acted += 1;
+        let w = &it.wall;
+        let [frames, sand_frames] = w.frames.unwrap_or([0, 0]);
+        println!(
+            "  k = {}: {:.2} s (observe {:.3}, decide {:.3}, execute {:.2}); physics {}, \
+             rendering {} ({frames} frames, {sand_frames} redrawing sand), vision {:.3} s; \
+             {:.2} s simulated",
+            it.k,
+            w.total_s(),
+            w.observe_s,
+            w.decide_s,
+            w.execute_s,
+            opt(w.physics_s),
+            opt(w.render_s),
+            w.vision_s,
+            it.sim_end_s - it.sim_start_s
+        );
+        for leg in &exec.legs {
+            let e = legs.entry(leg.name.to_string()).or_default();
+            e[0] += leg.end_s - leg.start_s;
+            e[1] += leg.wall_s;
+            e[2] += leg.physics_s.unwrap_or(0.0);
+            e[3] += leg.render_s.unwrap_or(0.0);
+            e[4] += 1.0;
+        }
+    }
+    println!("per leg, mean per iteration over {acted} iterations:");
+    for (name, e) in legs {
+        let n = f64::from(acted.max(1));
+        println!(
+            "  {name:<18} simulated {:.2} s, wall {:.2} s (physics {:.2}, rendering {:.2})",
+            e[0] / n,
+            e[1] / n,
+            e[2] / n,
+            e[3] / n
+        );
+    }
+    let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
+    println!("e_k: {}", errors.join(" "));
+    Ok(())
+}
