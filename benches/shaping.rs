@@ -53,7 +53,9 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         ..RunOptions::default()
     };
     let mut shaper = Shaper::from_scene(&scene, Params::default(), &options)?;
+    let stats0 = plant.world().stats();
     let summary = shaper.run(&mut plant, &desired, &mut NullRecorder)?;
+    let stats = plant.world().stats();
     let split = summary
         .wall_split()
         .ok_or("no iteration executed an action")?;
@@ -71,6 +73,18 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         opt(split.render_s),
         split.vision_s,
         split.other_s
+    );
+    let n = f64::from(ITERATIONS);
+    let steps = stats.physics_steps - stats0.physics_steps;
+    println!(
+        "physics per iteration: Rapier {:.2} s, cohesion {:.2} s, activity window {:.2} s; \
+         {:.0} physics steps (mean {:.0} dynamic grains) and {:.0} kinematic steps",
+        (stats.rapier_wall_s - stats0.rapier_wall_s) / n,
+        (stats.cohesion_wall_s - stats0.cohesion_wall_s) / n,
+        (stats.activity_wall_s - stats0.activity_wall_s) / n,
+        steps as f64 / n,
+        (stats.dynamic_grain_steps - stats0.dynamic_grain_steps) as f64 / steps.max(1) as f64,
+        (stats.kinematic_steps - stats0.kinematic_steps) as f64 / n
     );
     let mut legs: BTreeMap<String, [f64; 5]> = BTreeMap::new();
     let mut acted = 0;

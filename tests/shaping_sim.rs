@@ -149,6 +149,31 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         probe.iou
     );
     assert_eq!(probe.plant.world().grains_accounting().lost, 0);
+    // The simulated plant reports where each iteration's wall time went.
+    let split = summary.wall_split().expect("iterations with actions");
+    let (physics, render) = (
+        split.physics_s.expect("physics time"),
+        split.render_s.expect("render time"),
+    );
+    assert!(
+        physics > 0.0 && render > 0.0 && split.vision_s > 0.0,
+        "{split:?}"
+    );
+    for it in summary
+        .iterations
+        .iter()
+        .filter(|it| it.execution.is_some())
+    {
+        let w = &it.wall;
+        let parts = w.physics_s.unwrap_or(0.0) + w.render_s.unwrap_or(0.0) + w.vision_s;
+        assert!(parts <= w.total_s() + 1e-6, "the parts are disjoint: {w:?}");
+        let [frames, sand_frames] = w.frames.expect("frames counted");
+        assert!(
+            frames > 0 && sand_frames > 0 && sand_frames <= frames,
+            "{:?}",
+            it.wall
+        );
+    }
 }
 
 #[test]

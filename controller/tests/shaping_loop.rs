@@ -81,6 +81,25 @@ fn push_max_lowers_the_error() {
         VelocityCommand::ZERO
     );
     assert!(s.sim_secs > 0.0 && s.wall_secs > 0.0);
+    // Wall-time split: the vision share is measured; a plant that is not a simulation reports
+    // no physics or rendering time.
+    let split = s.wall_split().expect("iterations with actions");
+    assert_eq!(split.iterations, 2);
+    assert!(
+        split.vision_s > 0.0 && split.vision_s <= split.total_s,
+        "{split:?}"
+    );
+    assert_eq!((split.physics_s, split.render_s), (None, None));
+    for it in s.iterations.iter().filter(|it| it.execution.is_some()) {
+        let w = &it.wall;
+        assert!(w.vision_s > 0.0 && w.vision_s <= w.total_s(), "{w:?}");
+        let legs = &it.execution.as_ref().expect("executed").legs;
+        assert!(
+            legs.iter()
+                .all(|l| l.wall_s >= 0.0 && l.physics_s.is_none())
+        );
+        assert!(legs.iter().map(|l| l.wall_s).sum::<f64>() <= w.execute_s + 1e-9);
+    }
 }
 
 #[test]

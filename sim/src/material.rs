@@ -115,10 +115,11 @@ pub struct SimConfig {
     /// Rapier's `length_unit` as a multiple of the grain diameter (the default of 1 m makes
     /// contact-pair counts explode for mm grains).
     pub length_unit_diameters: f64,
-    /// Activity window: grains within this distance of the tool are simulated, metres. 4 cm:
-    /// on the window-vs-all-dynamic test, 3-run mean heightmaps differ by 2.24 mm RMS at 3 cm
-    /// and 1.9 mm at 4 cm (target 2 mm); with the shallow reach below the tool
-    /// ([`SimConfig::activity_margin_below_m`]) a full push on push_c costs ~2.3 s at 4 cm.
+    /// Activity window: grains within this distance of the tool (ahead of and beside it) are
+    /// simulated, metres. 4 cm: on the window-vs-all-dynamic test, 3-run mean heightmaps
+    /// differ by 2.24 mm RMS at 3 cm and 1.8-1.9 mm at 4 cm (target 2 mm); with the shallow
+    /// reach below and behind the tool ([`SimConfig::activity_margin_below_m`],
+    /// [`SimConfig::activity_margin_trailing_m`]) a full push on push_c costs ~1.9 s.
     pub activity_margin_m: f64,
     /// How far the activity window reaches below the tool, metres. The tool comes down on
     /// sand at most at its vertical speed (1.2 mm per step at 0.1 m/s), so 1.5 cm wakes the

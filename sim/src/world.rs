@@ -4,9 +4,11 @@
 //! Activity window: the whole pile is one Rapier island, so sleeping never helps during a
 //! push. Instead, a grain is dynamic only while it lies within a margin of the tool (current
 //! and next pose), or while it still moves; a slow grain outside the window is switched to
-//! fixed, and a fast grain wakes its frozen neighbours so that slides propagate. When no grain
-//! is dynamic (the tool in free air, the sand at rest) no physics runs at all: the tool is
-//! moved kinematically.
+//! fixed, and a fast grain wakes its frozen neighbours so that slides propagate. The margin is
+//! wide ahead of and beside a travelling (or turning, or descending) tool, where a push's
+//! compression front runs, and shallow below it, behind it and around a still or rising tool,
+//! where it can reach nothing soon. When no grain is dynamic (the tool in free air, the sand
+//! at rest) no physics runs at all: the tool is moved kinematically.
 
 use crate::cohesion::{NeighbourGrid, bridge_force_n};
 use crate::error::{SimError, invalid};
@@ -92,6 +94,8 @@ pub struct SandWorld {
     tool_body: RigidBodyHandle,
     time_s: f64,
     grid: NeighbourGrid,
+    /// Whether a grain moved since the grid was built (steps without physics reuse it).
+    grid_stale: bool,
     stats: WorldStats,
 }
 
@@ -264,6 +268,7 @@ impl SandWorld {
             tool_body,
             time_s: 0.0,
             grid: NeighbourGrid::default(),
+            grid_stale: true,
             stats: WorldStats::default(),
         };
         world.set_config(config)?;
@@ -423,8 +428,11 @@ impl SandWorld {
         }
         next.position_m = clamped;
         let t0 = std::time::Instant::now();
-        let cell = self.grid_cell_m();
-        self.grid.rebuild(&self.centers, cell);
+        if self.grid_stale {
+            let cell = self.grid_cell_m();
+            self.grid.rebuild(&self.centers, cell);
+            self.grid_stale = false;
+        }
         self.update_activity(&next);
         self.update_shell();
         self.stats.activity_wall_s += t0.elapsed().as_secs_f64();
@@ -442,6 +450,7 @@ impl SandWorld {
             self.physics.step();
             self.stats.rapier_wall_s += t0.elapsed().as_secs_f64();
             self.refresh_dynamic_state();
+            self.grid_stale = true;
             self.stats.physics_steps += 1;
             self.stats.dynamic_grain_steps += dynamic as u64;
         } else {
@@ -778,6 +787,7 @@ impl SandWorld {
         self.enabled = keep.iter().map(|&i| self.enabled[i]).collect();
         self.dynamic = keep.iter().map(|&i| self.dynamic[i]).collect();
         self.centers = keep.iter().map(|&i| self.centers[i]).collect();
+        self.grid_stale = true;
         self.speeds = keep.iter().map(|&i| self.speeds[i]).collect();
         self.albedo = keep.iter().map(|&i| self.albedo[i]).collect();
         removed
@@ -914,6 +924,7 @@ impl SandWorld {
         self.tool = data.tool;
         self.time_s = data.time_s;
         self.stats = data.stats;
+        self.grid_stale = true;
         for i in 0..self.grains.len() {
             if let Some(b) = self.physics.bodies.get(self.grains[i]) {
                 let t = b.translation();

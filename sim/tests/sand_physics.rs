@@ -5,7 +5,9 @@
 
 use sandservo_scenes::{InitialSand, MaterialSpec, Pile, RegionM, ScriptedAction};
 use sandservo_sim::script::{ScriptParams, move_to, run_action};
-use sandservo_sim::{SandMaterial, SandWorld, SandboxView, SimConfig, ToolLimits, ToolShape, init};
+use sandservo_sim::{
+    SandMaterial, SandWorld, SandboxView, SimConfig, ToolCommand, ToolLimits, ToolShape, init,
+};
 
 const BOX: [f64; 2] = [0.16, 0.16];
 
@@ -357,4 +359,53 @@ fn the_activity_window_agrees_with_all_dynamic_physics_for_a_tap() {
     };
     let rms = window_vs_all_dynamic_m("tap", &tap_pile(), &tap);
     assert!(rms < 0.002, "RMS {rms} m");
+}
+
+#[test]
+fn the_window_is_shallow_behind_a_travelling_tool_and_around_a_still_or_rising_one() {
+    // The tool hovers 5 mm over a settled 20 mm bed. Held still or rising it can reach no
+    // grain soon, so only the trailing margin is woken; travelling toward the sand, the full
+    // margin ahead of it is. (Base yaw is pi here: base +x is world -x, toward the bed.)
+    let dynamic_after = |trailing_m: f64, command: ToolCommand| -> usize {
+        let config = SimConfig {
+            activity_margin_trailing_m: trailing_m,
+            ..SimConfig::default()
+        };
+        let mut w = world(&bed(0.02), BOX, true, config);
+        w.place_tool([-0.03, 0.0, 0.025], 0.0).expect("place");
+        for _ in 0..6 {
+            w.set_command(command).expect("command");
+            w.step();
+        }
+        w.dynamic_grains()
+    };
+    let still = ToolCommand::STOP;
+    let rising = ToolCommand {
+        vz_m_per_s: 0.05,
+        ..ToolCommand::STOP
+    };
+    let travelling = ToolCommand {
+        vx_m_per_s: 0.05,
+        ..ToolCommand::STOP
+    };
+    let full = SimConfig::default().activity_margin_m;
+    let shallow = SimConfig::default().activity_margin_trailing_m;
+    let counts =
+        [still, rising, travelling].map(|c| [dynamic_after(shallow, c), dynamic_after(full, c)]);
+    eprintln!(
+        "dynamic grains (trailing margin {shallow} m vs {full} m): still {:?}, rising {:?}, \
+         travelling {:?}",
+        counts[0], counts[1], counts[2]
+    );
+    for (what, [s, f]) in [("still", counts[0]), ("rising", counts[1])] {
+        assert!(s > 0, "{what}: the grains under the tool are woken");
+        assert!(2 * s < f, "{what}: shallow window {s} vs full {f}");
+    }
+    let [travel_shallow, travel_full] = counts[2];
+    assert!(
+        travel_shallow > 2 * counts[0][0],
+        "travelling: the full margin ahead ({travel_shallow} vs still {})",
+        counts[0][0]
+    );
+    assert!(travel_shallow < travel_full, "and less behind it");
 }

@@ -184,8 +184,10 @@ const BOX_VERTICES: usize = 36;
 /// ```
 ///
 /// The sand, box and table are lit once into a cached static layer, re-rendered only when
-/// the grains (positions, albedo, radius) or the box change; each frame composites the tool
-/// over it and applies the camera effects.
+/// the grains (positions, albedo, radius) or the box change, and then (by default,
+/// [`RenderConfig::incremental_sand`]) only in the rectangles the changed grains can alter,
+/// with the same pixels as a whole re-render; each frame composites the tool over it and
+/// applies the camera effects.
 pub struct Renderer {
     gpu: Gpu,
     camera: Camera,
