@@ -100,7 +100,7 @@ fn render(c: &mut Criterion) {
         // The tool sweeps 0.06 -> -0.06 m over 60 frames, then starts over on a fresh bed (that
         // one frame re-renders the whole layer).
         let x = 0.06 - 0.002 * (push_step % 60) as f32;
-        if push_step % 60 == 0 {
+        if push_step.is_multiple_of(60) {
             pushed.clone_from(&grains);
         }
         push_step += 1;
