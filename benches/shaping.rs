@@ -63,17 +63,8 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         "shaping bench: push_c, {grains} grains, {threads} core(s) available, adapter {adapter}; \
          setup {setup_s:.1} s (not timed below)"
     );
+    println!("per iteration, median of {}: {split}", split.iterations);
     let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} s"));
-    println!(
-        "per iteration, median of {}: {:.2} s = physics {} + rendering {} + vision {:.3} s + \
-         other {:.3} s",
-        split.iterations,
-        split.total_s,
-        opt(split.physics_s),
-        opt(split.render_s),
-        split.vision_s,
-        split.other_s
-    );
     let n = f64::from(ITERATIONS);
     let steps = stats.physics_steps - stats0.physics_steps;
     println!(

@@ -272,15 +272,9 @@ pub fn run(args: &Args) -> Result<()> {
         summary.sim_secs
     );
     if let Some(split) = summary.wall_split() {
-        let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
         println!(
-            "per iteration (median of {}): {:.2} s wall = physics {} s + rendering {} s + vision {:.3} s + other {:.3} s",
-            split.iterations,
-            split.total_s,
-            opt(split.physics_s),
-            opt(split.render_s),
-            split.vision_s,
-            split.other_s
+            "per iteration (median of {}): {split} wall",
+            split.iterations
         );
     }
     println!("output: {}", out.display());

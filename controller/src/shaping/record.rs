@@ -183,6 +183,23 @@ pub struct IterationWallSplit {
     pub other_s: f64,
 }
 
+impl std::fmt::Display for IterationWallSplit {
+    /// `2.10 s = physics 1.51 s + rendering 0.44 s + vision 0.149 s + other 0.002 s` (`-` for
+    /// what the plant does not report).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} s"));
+        write!(
+            f,
+            "{:.2} s = physics {} + rendering {} + vision {:.3} s + other {:.3} s",
+            self.total_s,
+            opt(self.physics_s),
+            opt(self.render_s),
+            self.vision_s,
+            self.other_s
+        )
+    }
+}
+
 fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
         return None;

@@ -644,38 +644,33 @@ impl Renderer {
             radius_scale: self.config.appearance.grain_radius_scale,
         };
         let t = std::time::Instant::now();
-        match &mut update {
-            SandUpdate::Keep | SandUpdate::KeyOnly => {}
-            SandUpdate::Whole => {
-                splat::splat(
-                    &self.splat_camera,
-                    &view.grains,
-                    params,
-                    &self.geo_depth_cpu,
-                    &mut self.layer,
-                    &mut self.scratch,
-                );
-            }
-            SandUpdate::Region(region) => {
-                splat::splat_region(
-                    &self.splat_camera,
-                    &view.grains,
-                    params,
-                    &self.geo_depth_cpu,
-                    &mut self.layer,
-                    &mut self.scratch,
-                    region.splat,
-                    region.merged,
-                );
-                region.relief = self.relief_model.dirty_texels(
-                    &self.layer.depth_m,
-                    region.merged,
-                    view.grains.radius_m.max(1e-4),
-                );
-                region.shade = region
-                    .merged
-                    .union(&self.relief_model.pixels_reading(region.relief));
-            }
+        if matches!(update, SandUpdate::Whole | SandUpdate::Region(_)) {
+            let region = match update {
+                SandUpdate::Region(r) => Some(splat::SplatRegion {
+                    grains: r.splat,
+                    merged: r.merged,
+                }),
+                _ => None,
+            };
+            splat::splat(
+                &self.splat_camera,
+                &view.grains,
+                params,
+                &self.geo_depth_cpu,
+                &mut self.layer,
+                &mut self.scratch,
+                region,
+            );
+        }
+        if let SandUpdate::Region(region) = &mut update {
+            region.relief = self.relief_model.dirty_texels(
+                &self.layer.depth_m,
+                region.merged,
+                view.grains.radius_m.max(1e-4),
+            );
+            region.shade = region
+                .merged
+                .union(&self.relief_model.pixels_reading(region.relief));
         }
         let sand_pixels = match update {
             SandUpdate::Keep | SandUpdate::KeyOnly => 0,

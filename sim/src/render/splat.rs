@@ -225,14 +225,30 @@ fn pixel_box(cam: &SplatCamera, m: [f32; 3], r: f32) -> Option<[u16; 4]> {
 }
 
 /// The largest distance, in pixels, at which a pixel's grain occlusion reads another pixel
-/// (the taps of step 5 in [`splat_region`]) for grains no nearer than `min_depth_m`.
+/// (the taps of step 5 in [`splat`]) for grains no nearer than `min_depth_m`.
 pub(crate) fn occlusion_reach_px(cam: &SplatCamera, r: f32, min_depth_m: f32) -> usize {
     let rho = (cam.fx * r / min_depth_m.max(1e-4)).max(1.5);
     (rho.round() as usize) + 1
 }
 
-/// Splats `grains` into `out` (resized to the image), in front of `background_depth_m` (the
-/// rasterised box and table, row-major; ignored unless it has one entry per pixel).
+/// What a [`splat`] re-renders: the pixels whose grains may have changed, and the larger
+/// rectangle whose occlusion and merge with the background are recomputed (it must hold the
+/// first grown by [`occlusion_reach_px`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SplatRegion {
+    /// Re-splatted pixels.
+    pub grains: PixelRect,
+    /// Re-merged pixels.
+    pub merged: PixelRect,
+}
+
+/// Splats `grains` into `out`, in front of `background_depth_m` (the rasterised box and
+/// table, row-major; ignored unless it has one entry per pixel): the whole layer (`region`
+/// `None`, or a layer not yet sized for this camera), or only `region`, every other pixel of
+/// `out` keeping its value. On a layer last produced by this function for the same camera
+/// and background, a region gives bit for bit the layer of a whole splat, provided every
+/// pixel whose grains changed lies in `region.grains`. Burial culling looks at the whole
+/// pile: with culling on, only a whole splat is exact.
 pub(crate) fn splat(
     cam: &SplatCamera,
     grains: &GrainsView<'_>,
@@ -240,57 +256,35 @@ pub(crate) fn splat(
     background_depth_m: &[f32],
     out: &mut GrainLayer,
     scratch: &mut SplatScratch,
-) {
-    let (w, h) = (cam.width, cam.height);
-    let n = w * h;
-    for (buf, fill) in [
-        (&mut out.depth_m, EMPTY_DEPTH_M),
-        (&mut out.grain_depth_m, EMPTY_DEPTH_M),
-    ] {
-        buf.clear();
-        buf.resize(n, fill);
-    }
-    for buf in [&mut out.packed, &mut out.grain_attr] {
-        buf.clear();
-        buf.resize(n, 0);
-    }
-    let full = PixelRect::full(w, h);
-    splat_region(
-        cam,
-        grains,
-        params,
-        background_depth_m,
-        out,
-        scratch,
-        full,
-        full,
-    );
-}
-
-/// Re-splats the pixels of `region` (the grains seen there may have changed) and recomputes
-/// the occlusion and the merge with the background over `merged` (which must hold `region`
-/// grown by [`occlusion_reach_px`]); every other pixel of `out` keeps its value. On a layer
-/// last produced by [`splat`] or this function for the same camera and background, the result
-/// is bit for bit that of a whole [`splat`] of `grains`, provided every pixel whose grains
-/// changed lies in `region`. Burial culling looks at the whole pile: with culling on, only a
-/// whole splat is exact.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn splat_region(
-    cam: &SplatCamera,
-    grains: &GrainsView<'_>,
-    params: SplatParams,
-    background_depth_m: &[f32],
-    out: &mut GrainLayer,
-    scratch: &mut SplatScratch,
-    region: PixelRect,
-    merged: PixelRect,
+    region: Option<SplatRegion>,
 ) {
     let cull_depth_radii = params.cull_depth_radii;
     let (w, h) = (cam.width, cam.height);
-    if out.depth_m.len() != w * h {
-        // Not a layer of this camera: do the whole thing.
-        return splat(cam, grains, params, background_depth_m, out, scratch);
-    }
+    let full = PixelRect::full(w, h);
+    let region = match region {
+        Some(r) if out.depth_m.len() == w * h => r,
+        _ => {
+            for (buf, fill) in [
+                (&mut out.depth_m, EMPTY_DEPTH_M),
+                (&mut out.grain_depth_m, EMPTY_DEPTH_M),
+            ] {
+                buf.clear();
+                buf.resize(w * h, fill);
+            }
+            for buf in [&mut out.packed, &mut out.grain_attr] {
+                buf.clear();
+                buf.resize(w * h, 0);
+            }
+            SplatRegion {
+                grains: full,
+                merged: full,
+            }
+        }
+    };
+    let SplatRegion {
+        grains: region,
+        merged,
+    } = region;
     // 0. Forget the grains of the region.
     for v in region.v0..region.v1 {
         let row = v * w;
