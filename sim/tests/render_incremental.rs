@@ -167,3 +167,59 @@ fn colour_only_renders_match_the_full_frame() {
         grains.centers_m[step * 100][2] += 0.002;
     }
 }
+
+#[test]
+fn incremental_updates_match_on_a_small_camera_with_camera_effects() {
+    let test = "incremental_updates_match_on_a_small_camera_with_camera_effects";
+    let cam = render_support::small_camera();
+    let effects = sandservo_sim::render::CameraEffects {
+        noise_std_dn: 2.0,
+        exposure_jitter: 0.02,
+        white_balance_jitter: 0.01,
+        seed: 5,
+    };
+    let config = RenderConfig {
+        effects,
+        ..RenderConfig::default()
+    };
+    let Some(mut inc) = renderer_or_skip(test, &cam, config.clone()) else {
+        return;
+    };
+    let whole_config = RenderConfig {
+        incremental_sand: false,
+        ..config
+    };
+    let Some(mut whole) = renderer_or_skip(test, &cam, whole_config) else {
+        return;
+    };
+    let full = (cam.width_px() * cam.height_px()) as usize;
+    let mut grains = realistic_bed(9);
+    check(test, "initial", &mut inc, &mut whole, &grains, 0.12);
+    let mut partial = 0;
+    for k in 0..6 {
+        for c in &mut grains.centers_m {
+            if c[0] < 0.0 - 0.002 * k as f32
+                && c[0] > -0.006 - 0.002 * k as f32
+                && c[1].abs() < 0.004
+            {
+                c[0] -= 0.002;
+            }
+        }
+        let px = check(
+            test,
+            &format!("push {k}"),
+            &mut inc,
+            &mut whole,
+            &grains,
+            0.12,
+        );
+        eprintln!("{test}: push {k}: {px} of {full} px re-lit");
+        if px < full {
+            partial += 1;
+        }
+    }
+    assert!(
+        partial >= 4,
+        "{test}: {partial} of 6 frames re-rendered in part"
+    );
+}
