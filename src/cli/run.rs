@@ -273,7 +273,7 @@ pub fn run(args: &Args) -> Result<()> {
     );
     if let Some(split) = summary.wall_split() {
         println!(
-            "per iteration (median of {}): {split} wall",
+            "per iteration (wall, median of {}): {split}",
             split.iterations
         );
     }
