@@ -117,7 +117,8 @@ pub struct SimConfig {
     pub length_unit_diameters: f64,
     /// Activity window: grains within this distance of the tool (ahead of and beside it) are
     /// simulated, metres. 4 cm: on the window-vs-all-dynamic test, 3-run mean heightmaps
-    /// differ by 2.24 mm RMS at 3 cm and 1.8-1.9 mm at 4 cm (target 2 mm); with the shallow
+    /// differ by 2.24 mm RMS at 3 cm and 1.8-1.9 mm at 4 cm (1.77 mm over 5 runs; target
+    /// 2 mm); with the shallow
     /// reach below and behind the tool ([`SimConfig::activity_margin_below_m`],
     /// [`SimConfig::activity_margin_trailing_m`]) a full push on push_c costs ~1.9 s.
     pub activity_margin_m: f64,

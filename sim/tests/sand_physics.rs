@@ -304,7 +304,7 @@ fn mean_heightmap(maps: &[sandservo_sim::Heightmap]) -> sandservo_sim::Heightmap
 }
 
 /// RMS difference, m, between the mean heightmaps of `action` run with the activity window and
-/// with every grain dynamic, over three initial states nudged by 0, 1 and 2 um (printed with
+/// with every grain dynamic, over five initial states nudged by 0 to 4 um (printed with
 /// the single-run difference and the chaos floor).
 fn window_vs_all_dynamic_m(what: &str, initial: &InitialSand, action: &ScriptedAction) -> f64 {
     let run = |all_dynamic: bool, nudge_m: f64| {
@@ -317,7 +317,7 @@ fn window_vs_all_dynamic_m(what: &str, initial: &InitialSand, action: &ScriptedA
         assert_no_grain_lost(&w);
         w.heightmap(0.002)
     };
-    let nudges = [0.0, 1e-6, 2e-6];
+    let nudges = [0.0, 1e-6, 2e-6, 3e-6, 4e-6];
     let window: Vec<_> = nudges.iter().map(|n| run(false, *n)).collect();
     let dynamic: Vec<_> = nudges.iter().map(|n| run(true, *n)).collect();
     let floor = dynamic[0].rms_difference_m(&dynamic[1]).expect("same grid");
@@ -326,8 +326,9 @@ fn window_vs_all_dynamic_m(what: &str, initial: &InitialSand, action: &ScriptedA
         .rms_difference_m(&mean_heightmap(&dynamic))
         .expect("same grid");
     eprintln!(
-        "{what}: window vs all-dynamic: mean of 3 runs {:.2} mm RMS (single runs {:.2} mm; \
+        "{what}: window vs all-dynamic: mean of {} runs {:.2} mm RMS (single runs {:.2} mm; \
          all-dynamic vs itself with a 1 um nudge {:.2} mm)",
+        nudges.len(),
         rms * 1e3,
         single * 1e3,
         floor * 1e3
@@ -339,7 +340,8 @@ fn window_vs_all_dynamic_m(what: &str, initial: &InitialSand, action: &ScriptedA
 fn the_activity_window_agrees_with_all_dynamic_physics() {
     // A push is chaotic: nudging one grain by 1 um changes the outcome by ~1.8 mm RMS even with
     // every grain dynamic. So the window is judged on what it could change systematically: the
-    // mean heightmap over three runs whose initial states differ by a 1-2 um nudge.
+    // mean heightmap over five runs whose initial states differ by a 1-4 um nudge (with three,
+    // the figure moved by 0.3 mm between two equally valid initial packings).
     let push = ScriptedAction::Push {
         from_m: [0.04, 0.01],
         to_m: [-0.03, 0.01],
