@@ -54,6 +54,38 @@ fn check(
     pixels
 }
 
+/// A push seen by the camera: for `frames` frames, the grains in a band `band_m[0]` long and
+/// `2 * band_m[1]` wide ahead of a tool moving along -x are shoved 2 mm per frame (and raised
+/// by up to `lift_m`); every frame is checked. Returns how many were re-rendered in part.
+fn push_sequence(
+    test: &str,
+    incremental: &mut Renderer,
+    whole: &mut Renderer,
+    grains: &mut GrainSet,
+    frames: usize,
+    band_m: [f32; 2],
+    lift_m: f32,
+) -> usize {
+    let full = incremental.camera().width_px() * incremental.camera().height_px();
+    let mut partial = 0;
+    for k in 0..frames {
+        let tool_x = -0.002 * (k + 1) as f32;
+        for c in &mut grains.centers_m {
+            if c[0] < tool_x && c[0] > tool_x - band_m[0] && c[1].abs() < band_m[1] {
+                c[0] -= 0.002;
+                c[2] += lift_m * (1.0 + (c[1] * 300.0).sin());
+            }
+        }
+        let px = check(test, &format!("push {k}"), incremental, whole, grains, 0.12);
+        eprintln!("{test}: push {k}: {px} of {full} px re-lit");
+        assert!(px > 0, "{test}: push {k} changed the sand");
+        if px < full as usize {
+            partial += 1;
+        }
+    }
+    partial
+}
+
 #[test]
 fn incremental_sand_updates_match_a_whole_re_render() {
     let test = "incremental_sand_updates_match_a_whole_re_render";
@@ -75,30 +107,15 @@ fn incremental_sand_updates_match_a_whole_re_render() {
 
     // A push: the grains in a 2.4 cm band in front of a tool moving along -x are shoved 2 mm
     // per frame and piled up a little (near the mound, whose shadow reaches the band).
-    let mut tool_x = 0.0f32;
-    let mut partial = 0;
-    for k in 0..8 {
-        tool_x -= 0.002;
-        for c in &mut grains.centers_m {
-            let ahead = c[0] < tool_x && c[0] > tool_x - 0.02 && c[1].abs() < 0.012;
-            if ahead {
-                c[0] -= 0.002;
-                c[2] += 0.0004 * (1.0 + (c[1] * 300.0).sin());
-            }
-        }
-        let px = check(
-            test,
-            &format!("push {k}"),
-            &mut inc,
-            &mut whole,
-            &grains,
-            0.12,
-        );
-        assert!(px > 0, "{test}: push {k} changed the sand");
-        if px < full {
-            partial += 1;
-        }
-    }
+    let partial = push_sequence(
+        test,
+        &mut inc,
+        &mut whole,
+        &mut grains,
+        8,
+        [0.02, 0.012],
+        0.0004,
+    );
     assert!(
         partial >= 6,
         "{test}: only {partial} of 8 push frames were re-rendered in part"
@@ -192,32 +209,17 @@ fn incremental_updates_match_on_a_small_camera_with_camera_effects() {
     let Some(mut whole) = renderer_or_skip(test, &cam, whole_config) else {
         return;
     };
-    let full = (cam.width_px() * cam.height_px()) as usize;
     let mut grains = realistic_bed(9);
     check(test, "initial", &mut inc, &mut whole, &grains, 0.12);
-    let mut partial = 0;
-    for k in 0..6 {
-        for c in &mut grains.centers_m {
-            if c[0] < 0.0 - 0.002 * k as f32
-                && c[0] > -0.006 - 0.002 * k as f32
-                && c[1].abs() < 0.004
-            {
-                c[0] -= 0.002;
-            }
-        }
-        let px = check(
-            test,
-            &format!("push {k}"),
-            &mut inc,
-            &mut whole,
-            &grains,
-            0.12,
-        );
-        eprintln!("{test}: push {k}: {px} of {full} px re-lit");
-        if px < full {
-            partial += 1;
-        }
-    }
+    let partial = push_sequence(
+        test,
+        &mut inc,
+        &mut whole,
+        &mut grains,
+        6,
+        [0.006, 0.004],
+        0.0,
+    );
     assert!(
         partial >= 4,
         "{test}: {partial} of 6 frames re-rendered in part"
