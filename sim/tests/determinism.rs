@@ -1,6 +1,6 @@
 //! Same seed and same commands give bit-identical grains (single thread); a snapshot restored
-//! into a fresh world continues exactly as the original; bad configurations and commands are
-//! refused with errors (and a refused command leaves the tool stopped).
+//! into a fresh world continues exactly as the original; bad configurations, commands and
+//! workspaces are refused with errors (and a refused command leaves the tool stopped).
 
 // Bit-exact equality of floats is the contract under test here.
 #![allow(clippy::float_cmp)]
@@ -172,4 +172,30 @@ fn a_nan_command_is_refused_and_leaves_the_tool_stopped() {
     w.step_for(0.1);
     assert_eq!(w.tool_state().position_m, before, "tool stopped");
     assert_eq!(w.tool_state().velocity_m_per_s, [0.0; 3]);
+}
+
+#[test]
+fn a_workspace_the_tool_cannot_reach_is_refused_before_any_sand_is_built() {
+    use sandservo_sim::world::{check_workspace_reachable, tool_reach_m};
+    let shape = ToolShape::default();
+    for b in sandservo_scenes::builtin() {
+        let scene = sandservo_scenes::Scene::builtin(b.name).expect("built in");
+        check_workspace_reachable(&scene, &shape)
+            .unwrap_or_else(|e| panic!("built-in scene {}: {e}", b.name));
+    }
+    let mut scene = sandservo_scenes::Scene::builtin("push_small").expect("built in");
+    let [hx, hy] = tool_reach_m(scene.sandbox.inner_size_m, &shape);
+    assert!(hx > 0.0 && hy > 0.0);
+    // One vertex at the image's bottom edge: below the box's near wall.
+    scene.workspace_px[2] = [478.0, 480.0];
+    let err = SandWorld::from_scene(&scene).expect_err("unreachable vertex");
+    let text = err.to_string();
+    assert!(
+        text.contains("workspace_px[2]") && text.contains("[478, 480]"),
+        "{text}"
+    );
+    // No polygon means the whole image, which this small box does not fill.
+    scene.workspace_px.clear();
+    let err = check_workspace_reachable(&scene, &shape).expect_err("whole image");
+    assert!(err.to_string().contains("whole image"), "{err}");
 }

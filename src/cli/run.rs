@@ -55,6 +55,15 @@ pub enum SelectArg {
     Interactive,
 }
 
+/// How pushes set the tool's yaw (the paper's Discussion).
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+pub enum OrientationArg {
+    /// Along the push direction.
+    AlongPush,
+    /// From the contour normals (the farthest pair's for max, the mean for average).
+    Normals,
+}
+
 /// Termination rule.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum TerminationArg {
@@ -81,9 +90,18 @@ pub struct Args {
     /// Weight alpha of the automatic selection.
     #[arg(long)]
     pub alpha: Option<f64>,
-    /// Orient the tool along each push (the paper's Discussion).
-    #[arg(long)]
-    pub orientation: bool,
+    /// Control the tool's yaw on pushes (the paper's Discussion): `--orientation` alone turns
+    /// it along each push, `--orientation=normals` from the contour normals (default: the
+    /// params' choice, none).
+    #[arg(
+        long,
+        value_enum,
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "along-push",
+        value_name = "MODE"
+    )]
+    pub orientation: Option<OrientationArg>,
     /// Seed of the controller's random choices (default: the scene's).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -178,7 +196,10 @@ pub fn run(args: &Args) -> Result<()> {
             SelectArg::Interactive => Selection::Interactive,
         }),
         alpha: args.alpha,
-        orientation: args.orientation.then_some(Orientation::AlongPush),
+        orientation: args.orientation.map(|o| match o {
+            OrientationArg::AlongPush => Orientation::AlongPush,
+            OrientationArg::Normals => Orientation::ContourNormals,
+        }),
         seed: args.seed,
         max_iterations: args.max_iters,
         termination: args.termination.map(|t| match t {
@@ -283,4 +304,40 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("run aborted: {}", summary.termination.detail);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        run: Args,
+    }
+
+    fn orientation(args: &[&str]) -> Option<OrientationArg> {
+        let mut argv = vec!["run"];
+        argv.extend_from_slice(args);
+        Cli::try_parse_from(argv).expect("parses").run.orientation
+    }
+
+    #[test]
+    fn orientation_is_a_flag_with_an_optional_mode() {
+        assert_eq!(orientation(&["push_c"]), None);
+        assert_eq!(
+            orientation(&["push_c", "--orientation"]),
+            Some(OrientationArg::AlongPush)
+        );
+        assert_eq!(
+            orientation(&["push_c", "--orientation=normals"]),
+            Some(OrientationArg::Normals)
+        );
+        // A bare flag before the scene does not swallow it.
+        let cli = Cli::try_parse_from(["run", "--orientation", "push_c"]).expect("parses");
+        assert_eq!(cli.run.scene, "push_c");
+        assert_eq!(cli.run.orientation, Some(OrientationArg::AlongPush));
+        assert!(Cli::try_parse_from(["run", "push_c", "--orientation=sideways"]).is_err());
+    }
 }
