@@ -588,23 +588,30 @@ impl SandWorld {
         let vxy = (v[0] * v[0] + v[1] * v[1]).sqrt();
         let sweeping = next.yaw_rate_rad_per_s.abs() > 1e-3 || (vxy <= 1e-3 && v[2] < -1e-3);
         let travel = (vxy > 1e-3).then(|| [(v[0] / vxy) as f32, (v[1] / vxy) as f32]);
+        // Per box: how far its back face lies behind its centre along the travel direction.
+        let back_reach: Vec<f32> = frames
+            .iter()
+            .map(|(_, to_box, half)| {
+                travel.map_or(0.0, |u| {
+                    let b = (*to_box * Vector::new(u[0], u[1], 0.0)).abs();
+                    b.x * half[0] + b.y * half[1] + b.z * half[2]
+                })
+            })
+            .collect();
         // Distance from a grain centre to the nearest tool box (0 inside), scaled so that the
         // window's edge is at distance `m` in every direction, metres.
         let distance = |p: &[f32; 3]| {
             frames
                 .iter()
-                .map(|(c, to_box, half)| {
+                .zip(&back_reach)
+                .map(|((c, to_box, half), reach)| {
                     let w = Vector::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
                     let local = *to_box * w;
                     // Behind the box's back face (or anywhere around a box that does not
                     // travel horizontally) the tool cannot reach a grain soon: the shallow
                     // trailing margin applies.
-                    let trailing = !sweeping
-                        && travel.is_none_or(|u| {
-                            let back = (*to_box * Vector::new(u[0], u[1], 0.0)).abs();
-                            let reach = back.x * half[0] + back.y * half[1] + back.z * half[2];
-                            w.x * u[0] + w.y * u[1] < -reach
-                        });
+                    let trailing =
+                        !sweeping && travel.is_none_or(|u| w.x * u[0] + w.y * u[1] < -reach);
                     let side = if trailing { trailing_scale } else { 1.0 };
                     // Below a box the tool can only come down on a grain, at most v̄_z per
                     // step, so the window reaches less far: the vertical gap counts scaled up.
