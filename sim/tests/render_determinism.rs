@@ -4,7 +4,7 @@
 
 mod render_support;
 
-use render_support::{camera, realistic_bed, small_camera};
+use render_support::{camera, realistic_bed, same_depth, small_camera};
 use sandservo_scenes::CameraSpec;
 use sandservo_sim::render::fixtures::{default_sandbox, scene_view, tool_at};
 use sandservo_sim::render::{CameraEffects, RenderConfig, renderer_or_skip};
@@ -37,13 +37,10 @@ fn same_state_renders_to_the_same_image() {
         ("second renderer", &other),
     ] {
         assert!(f.rgb == first.rgb, "{test}: {name} colour differs");
-        let same_depth = f
-            .depth_m
-            .as_raw()
-            .iter()
-            .zip(first.depth_m.as_raw())
-            .all(|(x, y)| x.to_bits() == y.to_bits());
-        assert!(same_depth, "{test}: {name} depth differs");
+        assert!(
+            same_depth(&f.depth_m, &first.depth_m),
+            "{test}: {name} depth differs"
+        );
     }
 }
 

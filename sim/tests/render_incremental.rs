@@ -5,18 +5,13 @@
 
 mod render_support;
 
-use render_support::{camera, realistic_bed};
+use render_support::{camera, realistic_bed, same_depth};
 use sandservo_scenes::CameraSpec;
 use sandservo_sim::render::fixtures::{GrainSet, default_sandbox, scene_view, tool_at};
 use sandservo_sim::render::{Frame, RenderConfig, Renderer, renderer_or_skip};
 
 fn same(a: &Frame, b: &Frame) -> bool {
-    a.rgb == b.rgb
-        && a.depth_m
-            .as_raw()
-            .iter()
-            .zip(b.depth_m.as_raw())
-            .all(|(x, y)| x.to_bits() == y.to_bits())
+    a.rgb == b.rgb && same_depth(&a.depth_m, &b.depth_m)
 }
 
 fn differing_pixels(a: &Frame, b: &Frame) -> usize {

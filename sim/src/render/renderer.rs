@@ -722,7 +722,7 @@ impl Renderer {
         let submission = self.gpu.queue.submit([encoder.finish()]);
 
         let mut rgb = RgbImage::new(w, h);
-        let mut depth = DepthImage::new(if want_depth { w } else { 0 }, h);
+        let mut depth = want_depth.then(|| DepthImage::new(w, h));
         let row_rgb = 3 * w as usize;
         let row_depth = w as usize;
         let buffers: &[&ReadbackBuffer] = if want_depth {
@@ -736,7 +736,7 @@ impl Renderer {
                 for (d, s) in dst.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
                     d.copy_from_slice(&s[..3]);
                 }
-            } else {
+            } else if let Some(depth) = depth.as_mut() {
                 let dst = &mut depth.as_mut()[j * row_depth..(j + 1) * row_depth];
                 for (d, s) in dst.iter_mut().zip(row.chunks_exact(4)) {
                     *d = f32::from_le_bytes([s[0], s[1], s[2], s[3]]);
@@ -761,7 +761,7 @@ impl Renderer {
             sand_pixels,
         };
         self.frame_index = self.frame_index.wrapping_add(1);
-        Ok((rgb, want_depth.then_some(depth)))
+        Ok((rgb, depth))
     }
 
     /// Uploads `rect` of the splatted layer (surface depth and packed grain data).

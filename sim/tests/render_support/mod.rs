@@ -239,3 +239,15 @@ pub fn realistic_bed(seed: u64) -> sandservo_sim::render::fixtures::GrainSet {
         (0.014 + mound - groove) * falloff
     })
 }
+
+/// Whether two depth images hold bit-identical values.
+pub fn same_depth(
+    a: &sandservo_sim::render::DepthImage,
+    b: &sandservo_sim::render::DepthImage,
+) -> bool {
+    a.dimensions() == b.dimensions()
+        && a.as_raw()
+            .iter()
+            .zip(b.as_raw())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+}
