@@ -23,6 +23,9 @@ enum Command {
     Vision(cli::vision::Args),
     /// Run one shaping experiment in the simulator and write its output folder.
     Run(cli::run::Args),
+    /// Compare the simulated camera with the real one: look statistics and the image error's
+    /// scale, and a side-by-side picture.
+    Realism(cli::realism::Args),
 }
 
 fn main() -> Result<()> {
@@ -32,5 +35,6 @@ fn main() -> Result<()> {
         Command::Render(args) => cli::render::run(&args),
         Command::Vision(args) => cli::vision::run(&args),
         Command::Run(args) => cli::run::run(&args),
+        Command::Realism(args) => cli::realism::run(&args),
     }
 }

@@ -15,6 +15,9 @@ use sandservo_scenes::{Scene, Target};
 /// Cell size of the ground-truth heightmaps kept for metrics, metres.
 pub const TRUTH_CELL_M: f64 = 0.002;
 
+/// The frame index (the camera effects' draw) of the desired image: no run reaches it.
+pub const DESIRED_FRAME_INDEX: u64 = u64::MAX / 2;
+
 /// A prepared experiment.
 pub struct Scenario {
     /// The world, settled, with the tool parked above the home pixel.
@@ -63,6 +66,9 @@ pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Sc
         Target::Scripted { .. } => {
             let start = world.snapshot_bytes()?;
             apply_scripted_target(&mut world, scene)?;
+            // `I*` is a photograph of its own: its sensor noise is a draw no frame of the
+            // run repeats.
+            renderer.set_frame_index(DESIRED_FRAME_INDEX);
             let frame = renderer.render(&world.view())?;
             let truth = world.heightmap(TRUTH_CELL_M);
             world.restore_bytes(&start)?;
@@ -87,8 +93,8 @@ pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Sc
         }
     };
     world.place_tool(home, 0.0)?;
-    // The renderer's frame counter restarts so that camera effects do not depend on how the
-    // desired image was made.
+    // The renderer's frame counter restarts so that the run's camera effects do not depend on
+    // how the desired image was made.
     renderer.set_frame_index(0);
     Ok(Scenario {
         world,

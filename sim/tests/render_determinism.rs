@@ -13,10 +13,15 @@ use sandservo_sim::render::{CameraEffects, RenderConfig, renderer_or_skip};
 fn same_state_renders_to_the_same_image() {
     let test = "same_state_renders_to_the_same_image";
     let cam = camera(&CameraSpec::default());
-    let Some(mut a) = renderer_or_skip(test, &cam, RenderConfig::default()) else {
+    // Without sensor noise: consecutive frames draw different noise by design.
+    let config = RenderConfig {
+        effects: CameraEffects::none(),
+        ..RenderConfig::default()
+    };
+    let Some(mut a) = renderer_or_skip(test, &cam, config.clone()) else {
         return;
     };
-    let Some(mut b) = renderer_or_skip(test, &cam, RenderConfig::default()) else {
+    let Some(mut b) = renderer_or_skip(test, &cam, config) else {
         return;
     };
     let grains = realistic_bed(3);
@@ -97,6 +102,7 @@ fn camera_effects_depend_only_on_seed_and_frame() {
     let noisy = |seed| RenderConfig {
         effects: CameraEffects {
             seed,
+            blur_sigma_px: 0.5,
             noise_std_dn: 3.0,
             exposure_jitter: 0.05,
             white_balance_jitter: 0.02,
@@ -104,7 +110,14 @@ fn camera_effects_depend_only_on_seed_and_frame() {
         ..RenderConfig::default()
     };
     let (Some(mut clean), Some(mut a), Some(mut b), Some(mut c)) = (
-        renderer_or_skip(test, &cam, RenderConfig::default()),
+        renderer_or_skip(
+            test,
+            &cam,
+            RenderConfig {
+                effects: CameraEffects::none(),
+                ..RenderConfig::default()
+            },
+        ),
         renderer_or_skip(test, &cam, noisy(7)),
         renderer_or_skip(test, &cam, noisy(7)),
         renderer_or_skip(test, &cam, noisy(8)),

@@ -183,11 +183,20 @@ fn colour_only_renders_match_the_full_frame() {
 #[test]
 fn incremental_updates_match_on_a_small_camera_with_camera_effects() {
     let test = "incremental_updates_match_on_a_small_camera_with_camera_effects";
-    let cam = render_support::small_camera();
+    // Quarter-size: on the 160 x 120 camera the surface filter's and the relief's reach
+    // cover the whole image, so every update is whole and the partial path goes untested.
+    let cam = camera(&CameraSpec {
+        width_px: 320,
+        height_px: 240,
+        cx_px: 160.0,
+        cy_px: 120.0,
+        ..CameraSpec::default()
+    });
     let effects = sandservo_sim::render::CameraEffects {
         noise_std_dn: 2.0,
         exposure_jitter: 0.02,
         white_balance_jitter: 0.01,
+        blur_sigma_px: 0.5,
         seed: 5,
     };
     let config = RenderConfig {

@@ -161,9 +161,12 @@ fn floor_reads_the_camera_height_and_grains_their_height() {
     let Some(mut r) = renderer_or_skip(test, &cam, RenderConfig::default()) else {
         return;
     };
-    // One grain of radius 4 mm resting on the floor off the principal point.
-    let mut grains = GrainSet::new(0.004);
-    grains.centers_m.push([-0.05, 0.03, 0.004]);
+    // A lone grain of radius 4 mm resting on the floor, and a flat bed of 4 mm grains: the
+    // camera sees a sand surface, not grains, so the lone grain (narrower than the surface
+    // filter) is not sand, and the bed reads its top.
+    let mut grains = GrainSet::new(0.004).hex_bed([-0.12, -0.02], [-0.08, 0.08], 3, 0.0, 1);
+    let lone = [0.05f32, 0.03, 0.004];
+    grains.centers_m.push(lone);
     grains.albedo.push(1.0);
     let frame = r
         .render(&scene_view(&grains, default_sandbox(), Vec::new()))
@@ -173,35 +176,39 @@ fn floor_reads_the_camera_height_and_grains_their_height() {
         (f64::from(floor) - 0.40).abs() < 1e-3,
         "floor depth {floor}"
     );
-    // Floor everywhere away from the grain and the walls, exactly.
-    for (u, v) in [(100, 100), (560, 400), (400, 60)] {
+    // Floor everywhere away from the sand and the walls, exactly; the lone grain too.
+    let lone_px = cam.project(lone.map(f64::from)).expect("in front");
+    for (u, v) in [
+        (100, 100),
+        (560, 400),
+        (400, 60),
+        (lone_px.u_px.round() as u32, lone_px.v_px.round() as u32),
+    ] {
         let d = frame.depth_m.get_pixel(u, v)[0];
         assert!(
             (f64::from(d) - 0.40).abs() < 1e-3,
             "floor depth {d} at ({u}, {v})"
         );
     }
-    // The grain's top (drawn radius: physical times the appearance's scale): the pixel
-    // nearest the projection of its top point.
+    // The bed's surface, at its middle: between the centres of its top layer and their
+    // tops (drawn radius: physical times the appearance's scale).
+    let top_z = grains
+        .centers_m
+        .iter()
+        .map(|c| f64::from(c[2]))
+        .fold(f64::MIN, f64::max);
     let drawn_r = 0.004 * f64::from(RenderConfig::default().appearance.grain_radius_scale);
-    let top = cam
-        .project([-0.05, 0.03, 0.004 + drawn_r])
-        .expect("in front");
-    let d = frame
-        .depth_m
-        .get_pixel(top.u_px.round() as u32, top.v_px.round() as u32)[0];
+    let mid = cam.project([-0.07, 0.0, top_z]).expect("in front");
+    let (mu, mv) = (mid.u_px.round() as u32, mid.v_px.round() as u32);
+    let height = 0.40 - f64::from(frame.depth_m.get_pixel(mu, mv)[0]);
     assert!(
-        (f64::from(d) - top.depth_m).abs() < 5e-4,
-        "grain top depth {d} vs {}",
-        top.depth_m
+        height > top_z - drawn_r && height < top_z + drawn_r,
+        "bed surface at {height} m, top layer's centres at {top_z} m"
     );
-    let p = frame
-        .rgb
-        .get_pixel(top.u_px.round() as u32, top.v_px.round() as u32)
-        .0;
+    let p = frame.rgb.get_pixel(mu, mv).0;
     assert!(
         p.iter().all(|c| *c > 120),
-        "grain top is sand-coloured: {p:?}"
+        "the bed is sand-coloured: {p:?}"
     );
 }
 

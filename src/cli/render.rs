@@ -3,7 +3,7 @@
 use anyhow::{Context, Result, bail};
 use sandservo::scenes::{Scene, Target};
 use sandservo::sim::camera::Camera;
-use sandservo::sim::render::{DepthImage, RenderConfig, Renderer};
+use sandservo::sim::render::{CameraEffects, DepthImage, RenderConfig, Renderer};
 use sandservo::sim::scenario::apply_scripted_target;
 use sandservo::sim::{SandWorld, SimConfig};
 use std::io::Write;
@@ -49,8 +49,11 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let camera = Camera::from_spec(&scene.camera)
         .with_context(|| format!("scene {}: camera", scene.name))?;
-    let mut renderer =
-        Renderer::new(&camera, RenderConfig::default()).context("opening the renderer")?;
+    let render_config = RenderConfig {
+        effects: CameraEffects::realsense(scene.seed),
+        ..RenderConfig::default()
+    };
+    let mut renderer = Renderer::new(&camera, render_config).context("opening the renderer")?;
     eprintln!("render: {} on {}", scene.name, renderer.adapter());
 
     let (rgb, depth) = if let (true, Target::Image { path }) = (args.desired, &scene.target) {

@@ -11,7 +11,7 @@ use sandservo::controller::shaping::{
 use sandservo::controller::{Params, set_opencv_threads};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
 use sandservo::sim::SimConfig;
-use sandservo::sim::render::RenderConfig;
+use sandservo::sim::render::{CameraEffects, RenderConfig};
 use sandservo::sim::scenario::{self, TRUTH_CELL_M};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -102,7 +102,8 @@ pub struct Args {
         value_name = "MODE"
     )]
     pub orientation: Option<OrientationArg>,
-    /// Seed of the controller's random choices (default: the scene's).
+    /// Seed of the run (default: the scene's): the initial sand's packing, the camera's noise
+    /// and the controller's random choices.
     #[arg(long)]
     pub seed: Option<u64>,
     /// Iteration budget K (default: the scene's).
@@ -172,7 +173,10 @@ struct Truth {
 /// Runs the experiment.
 pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
-    let scene = Scene::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
+    let mut scene = Scene::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
+    if let Some(seed) = args.seed {
+        scene.seed = seed;
+    }
     let params = match &args.params {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -222,7 +226,11 @@ pub fn run(args: &Args) -> Result<()> {
         "building scene `{}` (settling the sand, making I*) ...",
         scene.name
     );
-    let prepared = scenario::prepare(&scene, SimConfig::default(), RenderConfig::default())
+    let render = RenderConfig {
+        effects: CameraEffects::realsense(seed),
+        ..RenderConfig::default()
+    };
+    let prepared = scenario::prepare(&scene, SimConfig::default(), render)
         .with_context(|| format!("preparing scene `{}`", scene.name))?;
     let desired_truth = prepared.desired_heightmap.clone();
     let grains = prepared.world.grain_count();

@@ -13,12 +13,16 @@
 //! offered for comparison.
 //!
 //! The testbed adds what the paper lacks: the IoU of the sand masks and the Chamfer distance
-//! between contours, in pixels.
+//! between contours, in pixels, and [`look_statistics`]: how an image looks (luminance
+//! correlation, fine texture, contour roughness, sensor noise), to hold rendered images to
+//! the real ones.
 
+pub use look::{AUTOCORRELATION_LAGS_PX, LookStatistics, look_statistics};
 pub use mutual_info::{
     MutualInformation, image_error, image_error_dynamic, image_error_rgb, mutual_information,
 };
 pub use shape::{chamfer_distance_px, mask_iou};
 
+mod look;
 mod mutual_info;
 mod shape;

@@ -36,10 +36,13 @@ impl AdapterChoice {
 /// Surface colours (camera output space, `0..1` per channel).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Appearance {
-    /// Sand colour of a grain of albedo 1.0, before lighting. Brighter than the real images'
-    /// median (174, 175, 170) because grain relief and occlusion darken the average pixel.
+    /// Sand colour of a grain of albedo 1.0, before lighting: chosen so that the rendered
+    /// sand's HSV V median (after the luminance field, shading and texture) lies in the real
+    /// images' 170-184 (their RGB median is about (174, 175, 170)).
     pub sand_rgb: [f32; 3],
-    /// Sandbox floor (real: H 99, S 145, V 52 -> RGB (22, 43, 52)).
+    /// Sandbox floor (real: H 99, S 145, V 52-57). Brighter than that before the luminance
+    /// field ([`Lighting::falloff_log`]) darkens the floor's part of the image, right of
+    /// the sand, to the real median.
     pub floor_rgb: [f32; 3],
     /// Sandbox walls (the same dark cardboard, a little darker).
     pub wall_rgb: [f32; 3],
@@ -53,8 +56,19 @@ pub struct Appearance {
     pub table_drop_m: f32,
     /// How strongly a grain's albedo (around 1.0) shows: a grain of albedo `a` is drawn with
     /// `1 + albedo_contrast * (a - 1)`. The world draws albedo in `0.80..1.12` (std 0.09);
-    /// 0.5 gives flat sand a V std of about 9, as in the real images' flat patches (7-11).
+    /// the surface smooths it over the grains around, which leaves soft mottling a few
+    /// grains wide.
     pub albedo_contrast: f32,
+    /// Amplitude of the sub-grain texture each grain carries (relative albedo; the texture is
+    /// uniform in `-1..1` per cell). It stands for the real sand's fine grains, far below a
+    /// pixel, whose texture shows in the real images' high-pass luminance.
+    pub texture_contrast: f32,
+    /// Texture cells across one grain radius (a cell is about two pixels at `push_c`'s camera).
+    pub texture_cells_per_radius: f32,
+    /// Half-width of each of the two box filters that smooth the sand surface, in drawn
+    /// grain radii (at the floor's depth): the surface closes the gaps between grains, and its
+    /// edge and relief are smooth at the grain scale (see the renderer's `surface` module).
+    pub surface_radius_radii: f32,
     /// Drawn grain radius over the physical one. A coarse-grained packing (grains of a few
     /// mm standing for many real ones) leaves gaps down to the floor that the real, far finer
     /// sand never shows; drawing grains 10 % larger closes most of them. Depth then reads the
@@ -66,14 +80,17 @@ impl Default for Appearance {
     fn default() -> Self {
         let rgb = |r: f32, g: f32, b: f32| [r / 255.0, g / 255.0, b / 255.0];
         Self {
-            sand_rgb: rgb(192.0, 193.0, 187.0),
-            floor_rgb: rgb(22.4, 43.1, 52.0),
-            wall_rgb: rgb(19.0, 36.0, 44.0),
+            sand_rgb: rgb(171.0, 172.0, 166.0),
+            floor_rgb: rgb(32.0, 61.6, 74.4),
+            wall_rgb: rgb(27.2, 51.5, 62.9),
             table_rgb: rgb(30.0, 30.0, 32.0),
             tip_rgb: rgb(0.0, 133.0, 200.0),
             handle_rgb: rgb(44.0, 50.0, 54.0),
             table_drop_m: 0.004,
-            albedo_contrast: 0.5,
+            albedo_contrast: 0.2,
+            texture_contrast: 0.4,
+            texture_cells_per_radius: 2.5,
+            surface_radius_radii: 2.5,
             grain_radius_scale: 1.1,
         }
     }
@@ -90,20 +107,21 @@ pub struct Lighting {
     pub key_elevation_rad: f32,
     /// Share of ambient light on a flat, unoccluded surface (the key light gives the rest).
     pub ambient_fraction: f32,
-    /// How much each grain's own curvature tilts the shading normal (0: flat sand, 1: every
-    /// grain shaded as a full sphere). The real sand's grains are far below a pixel; ours are
-    /// a few pixels wide, so this is kept low.
-    pub grain_relief: f32,
-    /// Darkening of the gaps between grains (screen-space occlusion at the grain scale).
+    /// Darkening of the surface where it bridges a gap between grains (its cavity term).
     pub grain_occlusion: f32,
     /// Darkening of grooves, footprints and the foot of piles and walls (occlusion over a few
     /// grain diameters).
     pub relief_occlusion: f32,
     /// Darkening by cast shadows of the key light (heightfield shadows).
     pub shadow_strength: f32,
-    /// Brightness lost in the image corners relative to the centre (lens vignetting; the real
-    /// images show none, so 0 by default).
-    pub vignetting: f32,
+    /// The large-scale luminance field (light falloff and vignetting together): the image is
+    /// multiplied by `exp(c0 x + c1 y + c2 x^2 + c3 x y + c4 y^2)`, with `x = (u - cx) / s`,
+    /// `y = (v - cy) / s`, `(cx, cy)` the image centre and `s` half the image width. The
+    /// default is the least-squares fit of `ln V` over the sand (HSV S < 70, V > 110, opened
+    /// 5x5, eroded 21x21) of the five real images in `shared/real/images`, with one offset
+    /// per image: the sand is brightest left of centre and falls off by about 25 % towards
+    /// the sandbox's right side and the corners.
+    pub falloff_log: [f32; 5],
 }
 
 impl Default for Lighting {
@@ -112,22 +130,25 @@ impl Default for Lighting {
             key_azimuth_rad: 135f32.to_radians(),
             key_elevation_rad: 50f32.to_radians(),
             ambient_fraction: 0.55,
-            grain_relief: 0.1,
-            grain_occlusion: 0.15,
+            grain_occlusion: 0.05,
             relief_occlusion: 0.6,
             shadow_strength: 0.55,
-            vignetting: 0.0,
+            falloff_log: [-0.381, -0.0166, -0.322, 0.0072, -0.087],
         }
     }
 }
 
-/// Seeded per-frame camera effects for robustness studies (all off by default, so the same
-/// state renders to the same image).
-#[derive(Debug, Clone, PartialEq, Default)]
+/// Seeded per-frame camera effects: what the real sensor adds to the scene's light.
+///
+/// The default is the real camera ([`CameraEffects::realsense`]); [`CameraEffects::none`]
+/// turns every effect off, so that the same state renders to the same image (tests).
+#[derive(Debug, Clone, PartialEq)]
 pub struct CameraEffects {
     /// Seed of every random draw; frame `k` of a renderer draws from `(seed, k)`.
     pub seed: u64,
-    /// Standard deviation of additive sensor noise, digital numbers (0..255 scale).
+    /// Standard deviation of the optics' blur (a 3x3 Gaussian), pixels; 0: none.
+    pub blur_sigma_px: f32,
+    /// Standard deviation of additive sensor noise per channel, digital numbers (0..255).
     pub noise_std_dn: f32,
     /// Standard deviation of a per-frame exposure gain, relative (0.05 = 5 %).
     pub exposure_jitter: f32,
@@ -136,9 +157,57 @@ pub struct CameraEffects {
 }
 
 impl CameraEffects {
+    /// No effect at all: the image is the scene's light, quantised.
+    pub fn none() -> CameraEffects {
+        CameraEffects {
+            seed: 0,
+            blur_sigma_px: 0.0,
+            noise_std_dn: 0.0,
+            exposure_jitter: 0.0,
+            white_balance_jitter: 0.0,
+        }
+    }
+
+    /// The paper's RealSense colour stream, calibrated on the real images in
+    /// `shared/real/images`: their floor noise (sqrt(pi/2) x the mean absolute deviation of
+    /// horizontal grey differences over the eroded floor, / sqrt 2) is 0.71-0.79 DN, which
+    /// per-channel Gaussian noise of 1.1 DN after the blur reproduces (0.67 of it reaches the
+    /// grey image; 8-bit rounding adds the rest); a slight blur (sigma 0.5 px) softens edges
+    /// as the real lens and demosaicing do. No exposure or white-balance jitter: the real
+    /// images' colour statistics agree to a few DN.
+    pub fn realsense(seed: u64) -> CameraEffects {
+        CameraEffects {
+            seed,
+            blur_sigma_px: 0.5,
+            noise_std_dn: 1.1,
+            exposure_jitter: 0.0,
+            white_balance_jitter: 0.0,
+        }
+    }
+
     /// Whether any effect is on.
     pub fn any(&self) -> bool {
-        self.noise_std_dn > 0.0 || self.exposure_jitter > 0.0 || self.white_balance_jitter > 0.0
+        self.blur_sigma_px > 0.0
+            || self.noise_std_dn > 0.0
+            || self.exposure_jitter > 0.0
+            || self.white_balance_jitter > 0.0
+    }
+
+    /// The 3x3 blur's weights: centre, edge, corner (summing to 1 over the 9 taps).
+    pub fn blur_weights(&self) -> [f32; 3] {
+        if self.blur_sigma_px <= 0.0 {
+            return [1.0, 0.0, 0.0];
+        }
+        let g = |d2: f32| (-d2 / (2.0 * self.blur_sigma_px * self.blur_sigma_px)).exp();
+        let (c, e, k) = (1.0, g(1.0), g(2.0));
+        let sum = c + 4.0 * e + 4.0 * k;
+        [c / sum, e / sum, k / sum]
+    }
+}
+
+impl Default for CameraEffects {
+    fn default() -> Self {
+        CameraEffects::realsense(0)
     }
 }
 
@@ -151,7 +220,7 @@ pub struct RenderConfig {
     pub appearance: Appearance,
     /// Light and relief.
     pub lighting: Lighting,
-    /// Camera effects (off by default).
+    /// Camera effects (the real sensor's by default).
     pub effects: CameraEffects,
     /// Grains deeper than this many radii below the local top of the sand are not drawn (a
     /// coarse grid of top heights decides). Off (`f32::INFINITY`) by default: on settled,
@@ -211,6 +280,19 @@ impl RenderConfig {
         unit_rgb("appearance.handle_rgb", a.handle_rgb)?;
         in_range("appearance.table_drop_m", a.table_drop_m, 0.0, 1.0)?;
         in_range("appearance.albedo_contrast", a.albedo_contrast, 0.0, 4.0)?;
+        in_range("appearance.texture_contrast", a.texture_contrast, 0.0, 1.0)?;
+        in_range(
+            "appearance.texture_cells_per_radius",
+            a.texture_cells_per_radius,
+            0.1,
+            16.0,
+        )?;
+        in_range(
+            "appearance.surface_radius_radii",
+            a.surface_radius_radii,
+            0.0,
+            8.0,
+        )?;
         in_range(
             "appearance.grain_radius_scale",
             a.grain_radius_scale,
@@ -226,13 +308,15 @@ impl RenderConfig {
             std::f32::consts::FRAC_PI_2,
         )?;
         in_range("lighting.ambient_fraction", l.ambient_fraction, 0.0, 1.0)?;
-        in_range("lighting.grain_relief", l.grain_relief, 0.0, 1.0)?;
         in_range("lighting.grain_occlusion", l.grain_occlusion, 0.0, 1.0)?;
         in_range("lighting.relief_occlusion", l.relief_occlusion, 0.0, 1.0)?;
         in_range("lighting.shadow_strength", l.shadow_strength, 0.0, 1.0)?;
-        in_range("lighting.vignetting", l.vignetting, 0.0, 0.9)?;
+        for (i, c) in l.falloff_log.iter().enumerate() {
+            in_range(&format!("lighting.falloff_log[{i}]"), *c, -4.0, 4.0)?;
+        }
         let e = &self.effects;
         in_range("effects.noise_std_dn", e.noise_std_dn, 0.0, 64.0)?;
+        in_range("effects.blur_sigma_px", e.blur_sigma_px, 0.0, 2.0)?;
         in_range("effects.exposure_jitter", e.exposure_jitter, 0.0, 0.5)?;
         in_range(
             "effects.white_balance_jitter",

@@ -41,3 +41,4 @@ mod pipelines;
 mod readback;
 mod renderer;
 mod splat;
+mod surface;

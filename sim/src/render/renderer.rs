@@ -8,6 +8,7 @@ use super::geometry::{self, Vertex};
 use super::pipelines::{self as pl, Pipelines};
 use super::readback::{self, ReadbackBuffer};
 use super::splat::{self, GrainLayer, PixelRect, SplatCamera, SplatScratch};
+use super::surface;
 use crate::camera::Camera;
 use crate::view::{SandboxView, SceneView};
 use image::{ImageBuffer, Luma, RgbImage};
@@ -75,6 +76,9 @@ struct Globals {
     image_axes: [f32; 4],
     seeds: [u32; 4],
     relief: [f32; 4],
+    falloff_a: [f32; 4],
+    falloff_b: [f32; 4],
+    blur: [f32; 4],
 }
 
 /// The sand and box last rendered into the static layer, compared bit for bit.
@@ -470,6 +474,11 @@ impl Renderer {
         let (sa, ca) = l.key_azimuth_rad.sin_cos();
         let r = camera.world_to_camera_rotation();
         let s = config.appearance.sand_rgb;
+        let f = l.falloff_log;
+        // The luminance field is centred on the image, not on the principal point: it was
+        // fitted in pixel coordinates of the real images.
+        let cx_img = 0.5 * (camera.width_px() as f32 - 1.0);
+        let cy_img = 0.5 * (camera.height_px() as f32 - 1.0);
         Globals {
             view_proj: mat(proj * view),
             view: mat(view),
@@ -483,12 +492,7 @@ impl Renderer {
             ],
             light_dir: [ce * ca, ce * sa, se, l.ambient_fraction],
             // The key gain makes a flat, unoccluded surface show exactly its colour.
-            light: [
-                (1.0 - l.ambient_fraction) / se,
-                l.shadow_strength,
-                l.grain_relief,
-                l.vignetting,
-            ],
+            light: [(1.0 - l.ambient_fraction) / se, l.shadow_strength, 0.0, 0.0],
             occlusion: [
                 l.grain_occlusion,
                 l.relief_occlusion,
@@ -505,6 +509,9 @@ impl Renderer {
             ],
             seeds: [0; 4],
             relief: [0.0; 4],
+            falloff_a: [f[0], f[1], f[2], f[3]],
+            falloff_b: [f[4], cx_img, cy_img, 2.0 / camera.width_px() as f32],
+            blur: [0.0; 4],
         }
     }
 
@@ -579,6 +586,24 @@ impl Renderer {
         result
     }
 
+    /// How grains of physical radius `radius_m` are splatted and surfaced.
+    fn splat_params(&self, radius_m: f32) -> splat::SplatParams {
+        let a = &self.config.appearance;
+        splat::SplatParams {
+            cull_depth_radii: self.config.cull_depth_radii,
+            radius_scale: a.grain_radius_scale,
+            texture_cells_per_radius: a.texture_cells_per_radius,
+            surface: surface::SurfaceParams::new(
+                &self.splat_camera,
+                self.camera.height_m() as f32,
+                radius_m,
+                a.grain_radius_scale,
+                a.surface_radius_radii,
+                a.texture_contrast,
+            ),
+        }
+    }
+
     /// Decides how much of the sand layer `view` needs re-rendered.
     fn plan_sand_update(&self, view: &SceneView<'_>, geometry_changed: bool) -> SandUpdate {
         if !self.has_static || geometry_changed {
@@ -594,7 +619,7 @@ impl Renderer {
             return SandUpdate::Whole;
         }
         let r = view.grains.radius_m * self.config.appearance.grain_radius_scale;
-        let Some((splat_rect, min_depth_m)) = dirty::changed_pixels(
+        let Some((splat_rect, _min_depth_m)) = dirty::changed_pixels(
             &self.splat_camera,
             &self.cached.centers,
             view.grains.centers_m,
@@ -611,8 +636,8 @@ impl Renderer {
             self.camera.width_px() as usize,
             self.camera.height_px() as usize,
         );
-        let reach = splat::occlusion_reach_px(&self.splat_camera, r, min_depth_m);
-        let merged = splat_rect.grown(reach, w, h);
+        let surface = self.splat_params(view.grains.radius_m).surface;
+        let merged = splat_rect.grown(surface::surface_reach_px(&surface), w, h);
         // Past half the image a whole re-render costs about the same and needs no bounds.
         if 2 * merged.area() > w * h {
             return SandUpdate::Whole;
@@ -639,10 +664,7 @@ impl Renderer {
         let mut update = self.plan_sand_update(view, geometry_changed);
         let (w, h) = (self.camera.width_px(), self.camera.height_px());
         let mut splat_ms = 0.0;
-        let params = splat::SplatParams {
-            cull_depth_radii: self.config.cull_depth_radii,
-            radius_scale: self.config.appearance.grain_radius_scale,
-        };
+        let params = self.splat_params(view.grains.radius_m);
         let t = std::time::Instant::now();
         if matches!(update, SandUpdate::Whole | SandUpdate::Region(_)) {
             let region = match update {
@@ -825,6 +847,8 @@ impl Renderer {
             }
         }
         self.globals.gains = [gains[0], gains[1], gains[2], e.noise_std_dn / 255.0];
+        let [bc, be, bk] = e.blur_weights();
+        self.globals.blur = [bc, be, bk, 0.0];
         self.globals.seeds = [
             e.seed as u32,
             (e.seed >> 32) as u32,

@@ -1,15 +1,17 @@
 //! The grains, splatted on the CPU into a layer the GPU composites with the rest.
 //!
 //! Why the CPU: on lavapipe (the CI's and the 2-core machines' only adapter) a rayon splat of
-//! exact ray-sphere hits beat instanced impostors (35-45 ms per 10k-grain frame), a compute
-//! splat (27-33 ms) and icospheres (80-230 ms). Per pixel it stores the nearest grain's
-//! z-depth, its world normal, its albedo and the occlusion by the neighbouring grains (how far
-//! the surface a grain radius away rises above the point: dark gaps between grains). Lighting
-//! stays on the GPU, so grains and rigid geometry are shaded by one model.
+//! exact ray-sphere hits beat instanced impostors, a compute splat and icospheres. Per pixel
+//! it stores the nearest grain's z-depth and its albedo byte: the grain's seeded albedo times
+//! a sub-grain texture fixed to the grain (a hash of the grain's albedo bits and of where on
+//! the grain the ray lands), so the texture moves with the grain and stays put when it does
+//! not. [`super::surface`] then turns these buffers into the visible sand surface. Lighting
+//! stays on the GPU, so sand and rigid geometry are shaded by one model.
 //!
 //! Only the top of the sand can be seen, so grains buried more than a few radii under the
 //! local top (from a coarse grid of top heights) are skipped before splatting.
 
+use super::surface::{self, SurfaceParams, SurfaceScratch};
 use crate::camera::Camera;
 use crate::view::GrainsView;
 use rayon::prelude::*;
@@ -62,6 +64,29 @@ impl SplatCamera {
         }
     }
 
+    /// Image width, px.
+    pub(crate) fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Image height, px.
+    pub(crate) fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Focal length along u, px.
+    pub(crate) fn fx(&self) -> f32 {
+        self.fx
+    }
+
+    /// World `xy` directions of the image's `u` and `v` axes.
+    pub(crate) fn image_axes_world(&self) -> [[f32; 2]; 2] {
+        [
+            [self.rot[0][0], self.rot[0][1]],
+            [self.rot[1][0], self.rot[1][1]],
+        ]
+    }
+
     pub(crate) fn to_camera(&self, p: [f32; 3]) -> [f32; 3] {
         let d = [
             p[0] - self.center[0],
@@ -70,11 +95,6 @@ impl SplatCamera {
         ];
         self.rot
             .map(|row| row[0] * d[0] + row[1] * d[1] + row[2] * d[2])
-    }
-
-    fn to_world_dir(&self, v: [f32; 3]) -> [f32; 3] {
-        let r = &self.rot;
-        [0, 1, 2].map(|k| r[0][k] * v[0] + r[1][k] * v[1] + r[2][k] * v[2])
     }
 }
 
@@ -157,13 +177,14 @@ pub(crate) struct GrainLayer {
     /// Z-depth of the surface seen (the nearest grain, or the box and table), metres
     /// ([`EMPTY_DEPTH_M`] where nothing is).
     pub depth_m: Vec<f32>,
-    /// RGBA8 little-endian: world normal `x, y` as `n * 0.5 + 0.5` (`z >= 0` is implied: the
-    /// camera sees only surfaces facing up), occlusion by the neighbouring grains `0..1`,
-    /// albedo `/ 2` (at least 1/255: alpha 0 means the pixel is not a grain's).
+    /// RGBA8 little-endian: the sand surface's world normal `x, y` as `n * 0.5 + 0.5` (`z >= 0`
+    /// is implied: the camera sees only surfaces facing up), cavity `0..1`, albedo `/ 2` (at
+    /// least 1/255: alpha 0 means the pixel is not sand).
     pub packed: Vec<u32>,
     /// Z-depth of the nearest grain alone, metres.
     grain_depth_m: Vec<f32>,
-    /// Normal and albedo of the nearest grain alone (occlusion bits zero).
+    /// The nearest grain alone: its albedo byte (`albedo * 127.5`, 0: no grain) and, in the
+    /// second byte, its sub-grain texture at this pixel (`-1..1` as `0..255`).
     grain_attr: Vec<u32>,
     /// Grains drawn after culling (for statistics).
     pub drawn: usize,
@@ -177,6 +198,7 @@ pub(crate) struct SplatScratch {
     cell_top: Vec<f32>,
     bands: Vec<Vec<u32>>,
     bbox: Vec<[u16; 4]>,
+    surface: SurfaceScratch,
 }
 
 /// Extent of a sphere's image along one axis: the two tangent planes through the optical
@@ -195,6 +217,43 @@ pub(crate) struct SplatParams {
     pub cull_depth_radii: f32,
     /// Drawn radius over physical radius.
     pub radius_scale: f32,
+    /// Texture cells across a grain radius.
+    pub texture_cells_per_radius: f32,
+    /// How the surface is reconstructed from the splat.
+    pub surface: SurfaceParams,
+}
+
+impl SurfaceParams {
+    /// The surface pass's parameters for grains of physical radius `radius_m` drawn
+    /// `radius_scale` times larger, smoothed over boxes of half-width `radius_radii` drawn
+    /// radii (at the floor's depth).
+    pub fn new(
+        cam: &SplatCamera,
+        camera_height_m: f32,
+        radius_m: f32,
+        radius_scale: f32,
+        radius_radii: f32,
+        texture_contrast: f32,
+    ) -> SurfaceParams {
+        let r = radius_m * radius_scale;
+        let r_px = cam.fx * r / camera_height_m.max(1e-3);
+        SurfaceParams {
+            radius_px: ((radius_radii * r_px).round() as usize).clamp(1, 64),
+            camera_height_m,
+            grain_radius_m: r,
+            texture_contrast,
+        }
+    }
+}
+
+/// A hash of a grain's albedo bits and a texture cell to `-1..1` (SplitMix64 finaliser).
+fn texture_noise(seed: u32, iu: i32, iv: i32) -> f32 {
+    let mut z = u64::from(seed) << 32 ^ (u64::from(iu as u32) << 16) ^ u64::from(iv as u32);
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
 }
 
 /// The pixel box `[u0, u1, v0, v1]` (inclusive) that a grain of drawn radius `r` centred at
@@ -224,16 +283,9 @@ fn pixel_box(cam: &SplatCamera, m: [f32; 3], r: f32) -> Option<[u16; 4]> {
     Some([u0 as u16, u1 as u16, v0 as u16, v1 as u16])
 }
 
-/// The largest distance, in pixels, at which a pixel's grain occlusion reads another pixel
-/// (the taps of step 5 in [`splat`]) for grains no nearer than `min_depth_m`.
-pub(crate) fn occlusion_reach_px(cam: &SplatCamera, r: f32, min_depth_m: f32) -> usize {
-    let rho = (cam.fx * r / min_depth_m.max(1e-4)).max(1.5);
-    (rho.round() as usize) + 1
-}
-
 /// What a [`splat`] re-renders: the pixels whose grains may have changed, and the larger
-/// rectangle whose occlusion and merge with the background are recomputed (it must hold the
-/// first grown by [`occlusion_reach_px`]).
+/// rectangle whose surface and merge with the background are recomputed (it must hold the
+/// first grown by [`surface::surface_reach_px`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SplatRegion {
     /// Re-splatted pixels.
@@ -296,7 +348,14 @@ pub(crate) fn splat(
     let r = r_phys * params.radius_scale;
     let n = grains.centers_m.len();
     if n == 0 || r.is_nan() || r <= 0.0 {
-        merge_region(out, background_depth_m, merged, cam, r.max(0.0), w, h);
+        reconstruct(
+            cam,
+            &params.surface,
+            background_depth_m,
+            out,
+            merged,
+            &mut scratch.surface,
+        );
         out.drawn = 0;
         return;
     }
@@ -393,6 +452,7 @@ pub(crate) fn splat(
     //    the same order in every run, so the layer is deterministic.
     let r2 = r * r;
     let inv_r = 1.0 / r;
+    let cells = params.texture_cells_per_radius;
     let bands = &scratch.bands;
     let bbox = &scratch.bbox;
     let (b0, b1) = (region.v0 / BAND_ROWS, region.v1.div_ceil(BAND_ROWS));
@@ -413,8 +473,8 @@ pub(crate) fn splat(
                 let mm = m[0] * m[0] + m[1] * m[1] + m[2] * m[2] - r2;
                 let nearest = m[2] - r;
                 let [u0, u1, v0, v1] = bbox[k].map(usize::from);
-                // Alpha 0 marks "no grain here" for the shader: a black grain keeps 1.
-                let albedo = (grains.albedo[k] * 127.5).clamp(1.0, 255.0) as u32;
+                let seed = grains.albedo[k].to_bits();
+                let albedo8 = (grains.albedo[k] * 127.5).clamp(1.0, 255.0) as u32;
                 for v in v0.max(row0)..=v1.min(row0 + rows - 1) {
                     let b = cam.ray_y[v];
                     let line = (v - row0) * w;
@@ -436,77 +496,49 @@ pub(crate) fn splat(
                             continue;
                         }
                         depth[px] = t;
-                        let nc = [
-                            (t * a - m[0]) * inv_r,
-                            (t * b - m[1]) * inv_r,
-                            (t - m[2]) * inv_r,
-                        ];
-                        let nw = cam.to_world_dir(nc);
-                        let q = |x: f32| ((x * 0.5 + 0.5) * 255.0 + 0.5).clamp(0.0, 255.0) as u32;
-                        packed[px] = q(nw[0]) | (q(nw[1]) << 8) | (albedo << 24);
+                        // Where on the grain the ray lands (camera frame, in grain radii):
+                        // the texture cell, fixed to the grain (its rotations are locked).
+                        let cell = |x: f32| ((x * inv_r + 1.0) * cells).floor() as i32;
+                        let tex = texture_noise(seed, cell(t * a - m[0]), cell(t * b - m[1]));
+                        let tex8 = ((tex * 0.5 + 0.5) * 255.0 + 0.5) as u32;
+                        // 0 marks "no grain here": a black grain keeps 1.
+                        packed[px] = albedo8 | (tex8.min(255) << 8);
                     }
                 }
             }
         });
-    merge_region(out, background_depth_m, merged, cam, r, w, h);
+    reconstruct(
+        cam,
+        &params.surface,
+        background_depth_m,
+        out,
+        merged,
+        &mut scratch.surface,
+    );
 }
 
-/// Steps 5 and 6 of the splat over `rect`: the occlusion between grains, then the merge with
-/// the box and table, from the grains-only buffers.
-fn merge_region(
-    out: &mut GrainLayer,
-    background_depth_m: &[f32],
-    rect: PixelRect,
+/// The surface of `rect` from the grains-only buffers, written into the layer.
+fn reconstruct(
     cam: &SplatCamera,
-    r: f32,
-    w: usize,
-    h: usize,
+    surface: &SurfaceParams,
+    background_depth_m: &[f32],
+    out: &mut GrainLayer,
+    rect: PixelRect,
+    scratch: &mut SurfaceScratch,
 ) {
-    // 5. Occlusion between grains: 4 taps of a rotated cross a grain radius away (rotated so
-    //    the taps do not line up with packed rows); each tap that rises above the point by
-    //    its distance or more occludes fully.
-    let depth = &out.grain_depth_m;
-    let attr = &out.grain_attr;
-    let fx = cam.fx;
-    let background = (background_depth_m.len() == w * h).then_some(background_depth_m);
-    let (u0, u1) = (rect.u0, rect.u1);
-    out.depth_m[rect.v0 * w..rect.v1 * w]
-        .par_chunks_mut(w)
-        .zip(out.packed[rect.v0 * w..rect.v1 * w].par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(i, (drow, prow))| {
-            let v = rect.v0 + i;
-            for u in u0..u1 {
-                let idx = v * w + u;
-                let d = depth[idx];
-                let mut p = attr[idx];
-                if d < EMPTY_DEPTH_M {
-                    let rho = (fx * r / d).max(1.5);
-                    let (a, b) = ((rho).round() as isize, (0.5 * rho).round() as isize);
-                    let inv_rho_m = fx / (rho * 1.118 * d);
-                    let mut occ = 0.0;
-                    for (du, dv) in [(a, b), (-b, a), (-a, -b), (b, -a)] {
-                        let (uu, vv) = (u as isize + du, v as isize + dv);
-                        if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
-                            continue;
-                        }
-                        let dt = depth[vv as usize * w + uu as usize];
-                        occ += ((d - dt) * inv_rho_m).clamp(0.0, 1.0);
-                    }
-                    let q = (occ * 0.25 * 255.0 + 0.5) as u32;
-                    p |= q.min(255) << 16;
-                }
-                // 6. Where the box or table is nearer than any grain, the surface is theirs:
-                //    its depth, and no grain data (alpha 0).
-                let (mut dd, mut pp) = (d, p);
-                if let Some(bg) = background
-                    && bg[idx] <= d
-                {
-                    dd = bg[idx];
-                    pp = 0;
-                }
-                drow[u] = dd;
-                prow[u] = pp;
-            }
-        });
+    surface::reconstruct(
+        cam,
+        surface,
+        surface::GrainBuffers {
+            depth_m: &out.grain_depth_m,
+            attr: &out.grain_attr,
+            background_depth_m,
+        },
+        rect,
+        surface::SurfaceOut {
+            depth_m: &mut out.depth_m,
+            packed: &mut out.packed,
+        },
+        scratch,
+    );
 }

@@ -15,9 +15,9 @@ struct Globals {
     // xyz: unit vector towards the key light (world); w: ambient fraction.
     light_dir: vec4<f32>,
     // x: key gain (a flat unoccluded surface gets exactly its albedo), y: shadow strength,
-    // z: grain relief, w: vignetting.
+    // z, w: unused.
     light: vec4<f32>,
-    // x: grain occlusion, y: relief occlusion, z: grain radius (m), w: camera height (m).
+    // x: cavity occlusion, y: relief occlusion, z: grain radius (m), w: camera height (m).
     occlusion: vec4<f32>,
     // rgb: sand colour of a grain of albedo 1; w: albedo contrast.
     sand_rgb: vec4<f32>,
@@ -29,6 +29,12 @@ struct Globals {
     seeds: vec4<u32>,
     // xy: size of the relief texture (pixels); z: full-resolution pixels per relief texel.
     relief: vec4<f32>,
+    // The luminance field's log coefficients of x, y, x^2, x y (`Lighting::falloff_log`).
+    falloff_a: vec4<f32>,
+    // x: coefficient of y^2; y, z: image centre (pixels); w: 1 / half the image width.
+    falloff_b: vec4<f32>,
+    // The camera blur's 3x3 weights: x centre, y edge, z corner.
+    blur: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
@@ -100,9 +106,10 @@ fn key_light(n: vec3<f32>) -> f32 {
     return g.light.x * max(dot(n, g.light_dir.xyz), 0.0);
 }
 
-// Lens vignetting at pixel `uv`: 1 at the principal point, 1 - vignetting at the corners.
-fn vignette(uv: vec2<f32>) -> f32 {
-    let c = g.intrinsics.zw;
-    let corner = max(c, g.image.xy - 1.0 - c);
-    return 1.0 - g.light.w * dot(uv - c, uv - c) / dot(corner, corner);
+// The large-scale luminance field at pixel `uv` (light falloff and vignetting), 1 at the
+// image centre.
+fn falloff(uv: vec2<f32>) -> f32 {
+    let p = (uv - g.falloff_b.yz) * g.falloff_b.w;
+    let a = g.falloff_a;
+    return exp(a.x * p.x + a.y * p.y + a.z * p.x * p.x + a.w * p.x * p.y + g.falloff_b.x * p.y * p.y);
 }

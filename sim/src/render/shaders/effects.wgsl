@@ -1,5 +1,5 @@
-// Pass 5 (every frame, only when camera effects are on): exposure and white-balance gains
-// and sensor noise, seeded.
+// Pass 5 (every frame, only when camera effects are on): the optics' blur, exposure and
+// white-balance gains and sensor noise, seeded.
 
 // PCG-style integer hash (Jarzynski & Olano 2020): deterministic and well mixed.
 fn pcg3d(v_in: vec3<u32>) -> vec3<u32> {
@@ -19,7 +19,17 @@ fn pcg3d(v_in: vec3<u32>) -> vec3<u32> {
 @fragment
 fn fs_effects(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let px = pixel_index(frag);
-    var out = textureLoad(fx_colour, px, 0).rgb * g.gains.rgb;
+    let last = vec2<i32>(g.image.xy) - vec2<i32>(1);
+    var sum = vec3<f32>(0.0);
+    for (var dv = -1; dv <= 1; dv++) {
+        for (var du = -1; du <= 1; du++) {
+            let k = abs(du) + abs(dv);
+            let wgt = select(select(g.blur.z, g.blur.y, k == 1), g.blur.x, k == 0);
+            let q = clamp(px + vec2<i32>(du, dv), vec2<i32>(0), last);
+            sum += wgt * textureLoad(fx_colour, q, 0).rgb;
+        }
+    }
+    var out = sum * g.gains.rgb;
     if (g.seeds.w != 0u) {
         // Gaussian noise per channel from two hashes per pixel (Box-Muller), drawn from the
         // seed and the frame index.

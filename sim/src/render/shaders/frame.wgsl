@@ -15,7 +15,9 @@ fn fs_tool(in: GeometryOut) -> ToolOut {
         discard;
     }
     let n = normalize(in.normal);
-    let lit = in.albedo * (g.light_dir.w + key_light(n)) * vignette(vec2<f32>(px));
+    // No luminance field: it was fitted on the sand's plane, and the tip's colour was
+    // calibrated on the real tool as it stands at home.
+    let lit = in.albedo * (g.light_dir.w + key_light(n));
     var out: ToolOut;
     out.colour = vec4<f32>(clamp(lit, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
     out.depth_m = in.depth_m;

@@ -1,9 +1,8 @@
-// Pass 3 (only when the static layer changes): light every pixel once. The splat says
-// whether a grain or the rasterised box/table is what the camera sees. Sand is shaded with
-// the pile's slope (relief texture) tilted by the grain's own curvature, darkened in the gaps
-// between grains (occlusion by the neighbours, from the splat, plus the grain's rim);
-// everything gets the oblique key light with cast shadows, ambient light darkened by the
-// surroundings, and lens vignetting.
+// Pass 3 (only when the static layer changes): light every pixel once. The surface pass says
+// whether sand or the rasterised box/table is what the camera sees. Sand is shaded with the
+// normal of the reconstructed surface, darkened a little where it bridges gaps between grains
+// (its cavity term); everything gets the oblique key light with cast shadows, ambient light
+// darkened by the surroundings, and the large-scale luminance field of the real camera.
 
 @group(1) @binding(0) var grain_packed: texture_2d<f32>;
 @group(1) @binding(1) var geo_albedo: texture_2d<f32>;
@@ -26,13 +25,8 @@ fn fs_shade(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     var grain_occ = 0.0;
     if (p.a > 0.0) {
         let nxy = p.rg * 2.0 - 1.0;
-        let n_grain = vec3<f32>(nxy, sqrt(max(0.0, 1.0 - dot(nxy, nxy))));
-        let su = (relief.b - 0.5) * 4.0;
-        let sv = (relief.a - 0.5) * 4.0;
-        let grad = su * g.image_axes.xy + sv * g.image_axes.zw;
-        let n_macro = normalize(vec3<f32>(-grad, 1.0));
-        n = normalize(n_macro + g.light.z * (n_grain - vec3<f32>(0.0, 0.0, 1.0)));
-        grain_occ = min(1.0, p.b + 0.5 * (1.0 - n_grain.z));
+        n = vec3<f32>(nxy, sqrt(max(0.0, 1.0 - dot(nxy, nxy))));
+        grain_occ = p.b;
         albedo = g.sand_rgb.rgb * (1.0 + g.sand_rgb.w * (p.a * 2.0 - 1.0));
     } else {
         albedo = textureLoad(geo_albedo, px, 0).rgb;
@@ -40,5 +34,5 @@ fn fs_shade(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     }
     let ambient = g.light_dir.w * (1.0 - g.occlusion.x * grain_occ) * (1.0 - g.occlusion.y * relief.r);
     let direct = key_light(n) * (1.0 - g.light.y * relief.g) * (1.0 - 0.5 * g.occlusion.x * grain_occ);
-    return vec4<f32>(albedo * (ambient + direct) * vignette(vec2<f32>(px)), 1.0);
+    return vec4<f32>(albedo * (ambient + direct) * falloff(vec2<f32>(px)), 1.0);
 }

@@ -1,0 +1,302 @@
+//! The visible sand surface, reconstructed from the splatted grains.
+//!
+//! The grains are coarse stand-ins (a few millimetres) for a sand far finer than a pixel, so
+//! the camera must not see them as balls. Per pixel the splat gives the nearest grain's
+//! height and albedo; this pass turns that into a surface at about the grain scale:
+//!
+//! - **coverage** and **height** are smoothed with a tent filter (two box filters, half-width
+//!   [`SurfaceParams::radius_px`], about a grain radius), the height as a normalised
+//!   convolution (mean height of the grains present), so the surface closes the gaps between
+//!   grains and does not droop at its edge;
+//! - a pixel is sand where at least half of its neighbourhood is grain, so the sand's edge
+//!   follows the smoothed surface (smooth at the grain scale, like the real contours) and a
+//!   lone grain row thinner than the filter disappears;
+//! - the **normal** comes from the smoothed heights (central differences), so the image shows
+//!   relief (piles, walls, footprints) rather than spheres;
+//! - the **albedo** is the smoothed albedo of the grains around (soft mottling at the grain
+//!   scale, without the discs of single grains) times the sub-grain texture of the grain seen
+//!   (from the splat; where the surface bridges a gap, none), so sand that did not move keeps
+//!   its look exactly and sand that moved carries it;
+//! - a **cavity** term (how far the surface lies above the grain seen) darkens the gaps a
+//!   little.
+//!
+//! The sums are integers (heights in micrometres), so a pixel's result depends only on the
+//! grain buffers within [`surface_reach_px`] and not on which rectangle is recomputed: a
+//! region re-render is bit for bit a whole one.
+
+use super::splat::{EMPTY_DEPTH_M, PixelRect, SplatCamera};
+use rayon::prelude::*;
+
+/// How the surface is reconstructed, fixed for one renderer and grain radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SurfaceParams {
+    /// Half-width of each of the two box filters, pixels (the tent reaches twice as far).
+    pub radius_px: usize,
+    /// Camera height above the floor, m (height = this minus the z-depth).
+    pub camera_height_m: f32,
+    /// Drawn grain radius, m (the cavity term's scale).
+    pub grain_radius_m: f32,
+    /// Amplitude of the grains' sub-grain texture (relative albedo).
+    pub texture_contrast: f32,
+}
+
+/// How far, in pixels, a change of the grain buffers at one pixel can change the surface:
+/// the tent filter's reach plus one pixel for the normals' central differences.
+pub(crate) fn surface_reach_px(params: &SurfaceParams) -> usize {
+    2 * params.radius_px + 1
+}
+
+/// Reusable allocations of the surface pass.
+#[derive(Debug, Default)]
+pub(crate) struct SurfaceScratch {
+    /// Per window pixel: grain present (0/1), height (um), albedo byte, inside the image (0/1).
+    src: Vec<[i64; 4]>,
+    /// After the horizontal tent.
+    horizontal: Vec<[i64; 4]>,
+    /// After the vertical tent.
+    sums: Vec<[i64; 4]>,
+    /// Smoothed height of each pixel of the window grown by 1, m (NaN: not sand).
+    height_m: Vec<f32>,
+}
+
+/// One box filter of half-width `r` along a line: `out[i] = sum(input[i..=i + 2r])`, with
+/// `out.len() == input.len() - 2r`. Integer running sums: exact in any order.
+fn box_line(input: &[[i64; 4]], r: usize, out: &mut [[i64; 4]]) {
+    let n = 2 * r + 1;
+    let mut acc = [0i64; 4];
+    for x in &input[..n] {
+        for c in 0..4 {
+            acc[c] += x[c];
+        }
+    }
+    out[0] = acc;
+    for i in 1..out.len() {
+        for c in 0..4 {
+            acc[c] += input[i + n - 1][c] - input[i - 1][c];
+        }
+        out[i] = acc;
+    }
+}
+
+/// The splat's per-pixel buffers (row-major, one entry per pixel).
+#[derive(Clone, Copy)]
+pub(crate) struct GrainBuffers<'a> {
+    /// Z-depth of the nearest grain, m ([`EMPTY_DEPTH_M`] where none).
+    pub depth_m: &'a [f32],
+    /// Albedo byte and texture byte of the nearest grain.
+    pub attr: &'a [u32],
+    /// Z-depth of the box and table (ignored unless one entry per pixel).
+    pub background_depth_m: &'a [f32],
+}
+
+/// Where the surface is written (row-major, one entry per pixel).
+pub(crate) struct SurfaceOut<'a> {
+    /// Surface z-depth, or the box and table's where they are nearer or no sand is.
+    pub depth_m: &'a mut [f32],
+    /// World normal `x, y` as `n * 0.5 + 0.5`, cavity `0..1`, albedo byte; alpha 0 where the
+    /// surface is not sand.
+    pub packed: &'a mut [u32],
+}
+
+/// Reconstructs the surface over `rect` from the splat's buffers, writing every pixel of
+/// `rect` of `out`.
+pub(crate) fn reconstruct(
+    cam: &SplatCamera,
+    params: &SurfaceParams,
+    grains: GrainBuffers<'_>,
+    rect: PixelRect,
+    out: SurfaceOut<'_>,
+    scratch: &mut SurfaceScratch,
+) {
+    let GrainBuffers {
+        depth_m: grain_depth_m,
+        attr: grain_attr,
+        background_depth_m,
+    } = grains;
+    let SurfaceOut {
+        depth_m: depth_out,
+        packed: packed_out,
+    } = out;
+    let (w, h) = (cam.width(), cam.height());
+    if rect.is_empty() || grain_depth_m.len() != w * h {
+        return;
+    }
+    let r = params.radius_px.max(1);
+    let reach = 2 * r;
+    // The smoothed height is needed one pixel around `rect` (normals); the sums need the
+    // tent's reach around that. Coordinates outside the image count for nothing.
+    let (hu0, hv0) = (rect.u0 as isize - 1, rect.v0 as isize - 1);
+    let (hw, hh) = (rect.u1 - rect.u0 + 2, rect.v1 - rect.v0 + 2);
+    let (su0, sv0) = (hu0 - reach as isize, hv0 - reach as isize);
+    let (sw, sh) = (hw + 2 * reach, hh + 2 * reach);
+    let cam_h = params.camera_height_m;
+
+    // 1. The window's source values.
+    scratch.src.clear();
+    scratch.src.resize(sw * sh, [0; 4]);
+    scratch
+        .src
+        .par_chunks_mut(sw)
+        .enumerate()
+        .for_each(|(j, row)| {
+            let v = sv0 + j as isize;
+            if v < 0 || v >= h as isize {
+                return;
+            }
+            for (i, s) in row.iter_mut().enumerate() {
+                let u = su0 + i as isize;
+                if u < 0 || u >= w as isize {
+                    continue;
+                }
+                let idx = v as usize * w + u as usize;
+                let d = grain_depth_m[idx];
+                *s = if d < EMPTY_DEPTH_M {
+                    let height_um = ((cam_h - d) * 1e6).round() as i64;
+                    [1, height_um, i64::from(grain_attr[idx] & 0xff), 1]
+                } else {
+                    [0, 0, 0, 1]
+                };
+            }
+        });
+
+    // 2. The tent along rows (two boxes), in parallel over rows.
+    let tw = hw;
+    scratch.horizontal.clear();
+    scratch.horizontal.resize(sh * tw, [0; 4]);
+    scratch
+        .horizontal
+        .par_chunks_mut(tw)
+        .zip(scratch.src.par_chunks(sw))
+        .for_each_init(Vec::new, |tmp, (out, src)| {
+            tmp.clear();
+            tmp.resize(sw - 2 * r, [0; 4]);
+            box_line(src, r, tmp);
+            box_line(tmp, r, out);
+        });
+
+    // 3. The tent along columns: sliding sums over rows, all columns at once.
+    let th = hh;
+    let mut mid = vec![[0i64; 4]; (sh - 2 * r) * tw];
+    let vertical = |input: &[[i64; 4]], rows_in: usize, out: &mut [[i64; 4]]| {
+        let n = 2 * r + 1;
+        let rows_out = rows_in - 2 * r;
+        let mut acc = vec![[0i64; 4]; tw];
+        for j in 0..n {
+            for (a, x) in acc.iter_mut().zip(&input[j * tw..(j + 1) * tw]) {
+                for c in 0..4 {
+                    a[c] += x[c];
+                }
+            }
+        }
+        out[..tw].copy_from_slice(&acc);
+        for j in 1..rows_out {
+            let (add, sub) = (
+                &input[(j + n - 1) * tw..(j + n) * tw],
+                &input[(j - 1) * tw..j * tw],
+            );
+            for ((a, x), y) in acc.iter_mut().zip(add).zip(sub) {
+                for c in 0..4 {
+                    a[c] += x[c] - y[c];
+                }
+            }
+            out[j * tw..(j + 1) * tw].copy_from_slice(&acc);
+        }
+    };
+    vertical(&scratch.horizontal, sh, &mut mid);
+    scratch.sums.clear();
+    scratch.sums.resize(th * tw, [0; 4]);
+    vertical(&mid, sh - 2 * r, &mut scratch.sums);
+
+    // 4. Smoothed height where the neighbourhood is at least half grain (of its part inside
+    //    the image: the image border is no edge of the sand).
+    scratch.height_m.clear();
+    scratch.height_m.extend(scratch.sums.iter().map(|s| {
+        if s[0] > 0 && 2 * s[0] >= s[3] {
+            (s[1] as f64 / s[0] as f64 * 1e-6) as f32
+        } else {
+            f32::NAN
+        }
+    }));
+
+    // 5. Normals, cavity, albedo and the merge with the box and table, per pixel of `rect`.
+    let [ax_u, ax_v] = cam.image_axes_world();
+    let fx = cam.fx();
+    let inv_r = 1.0 / params.grain_radius_m.max(1e-6);
+    let heights = &scratch.height_m;
+    let sums = &scratch.sums;
+    let background = (background_depth_m.len() == w * h).then_some(background_depth_m);
+    let (u0, u1) = (rect.u0, rect.u1);
+    depth_out[rect.v0 * w..rect.v1 * w]
+        .par_chunks_mut(w)
+        .zip(packed_out[rect.v0 * w..rect.v1 * w].par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(i, (drow, prow))| {
+            let v = rect.v0 + i;
+            // Row of this pixel in the height window (which starts one row above `rect`).
+            let hr = (i + 1) * tw;
+            for u in u0..u1 {
+                let idx = v * w + u;
+                let hc = hr + (u - u0 + 1);
+                let hs = heights[hc];
+                let (mut d, mut p) = (EMPTY_DEPTH_M, 0u32);
+                if !hs.is_nan() {
+                    d = cam_h - hs;
+                    let at = |k: usize| {
+                        let x = heights[k];
+                        if x.is_nan() { hs } else { x }
+                    };
+                    // Rise per metre along image u and v (a pixel spans d / fx metres).
+                    let scale = fx / (2.0 * d);
+                    let su = (at(hc + 1) - at(hc - 1)) * scale;
+                    let sv = (at(hc + tw) - at(hc - tw)) * scale;
+                    let gx = su * ax_u[0] + sv * ax_v[0];
+                    let gy = su * ax_u[1] + sv * ax_v[1];
+                    let norm = (gx * gx + gy * gy + 1.0).sqrt();
+                    let (nx, ny) = (-gx / norm, -gy / norm);
+                    let gd = grain_depth_m[idx];
+                    // The mean albedo byte of the grains around (s[0] > 0 on sand).
+                    let s = sums[hc];
+                    let mean_albedo = s[2] as f32 / s[0].max(1) as f32;
+                    let (cavity, tex) = if gd < EMPTY_DEPTH_M {
+                        let raw_height = cam_h - gd;
+                        let tex = ((grain_attr[idx] >> 8) & 0xff) as f32 / 127.5 - 1.0;
+                        (((hs - raw_height) * inv_r).clamp(0.0, 1.0), tex)
+                    } else {
+                        (1.0, 0.0)
+                    };
+                    let a = mean_albedo * (1.0 + params.texture_contrast * tex);
+                    let albedo = (a + 0.5).clamp(1.0, 255.0) as u32;
+                    let q = |x: f32| ((x * 0.5 + 0.5) * 255.0 + 0.5).clamp(0.0, 255.0) as u32;
+                    let c = (cavity * 255.0 + 0.5) as u32;
+                    p = q(nx) | (q(ny) << 8) | (c.min(255) << 16) | (albedo << 24);
+                }
+                // Where the box or table is nearer than the sand, or there is no sand, the
+                // surface is theirs: its depth, and no sand data (alpha 0).
+                if let Some(bg) = background
+                    && bg[idx] <= d
+                {
+                    d = bg[idx];
+                    p = 0;
+                }
+                drow[u] = d;
+                prow[u] = p;
+            }
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_line_sums_each_window() {
+        let input: Vec<[i64; 4]> = (0..10).map(|i| [i, 2 * i, 1, i * i]).collect();
+        let mut out = vec![[0; 4]; 6];
+        box_line(&input, 2, &mut out);
+        for (i, o) in out.iter().enumerate() {
+            let s: i64 = (i as i64..i as i64 + 5).sum();
+            let s2: i64 = (i as i64..i as i64 + 5).map(|x| x * x).sum();
+            assert_eq!(*o, [s, 2 * s, 5, s2]);
+        }
+    }
+}

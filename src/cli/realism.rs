@@ -1,0 +1,176 @@
+//! `sandservo realism`: how close the simulated camera is to the real one, in numbers and in
+//! one picture.
+
+use anyhow::{Context, Result};
+use sandservo::controller::metrics::{AUTOCORRELATION_LAGS_PX, LookStatistics};
+use sandservo::realism::{self, LookContract};
+use sandservo::scenes::{Scene, real_data};
+use std::path::PathBuf;
+
+const AFTER_HELP: &str = "\
+Renders each scene as the real camera would see it (tool at home, RealSense noise and blur):
+its settled initial state in two frames, its desired state I*, and I* again with the sand
+built from the second seed. Prints, for these and for every real image in
+$SANDSERVO_REAL_DATA/images:
+
+- the look statistics (inside the sand, OpenCV HSV: S < 70, V > 110, opened 5x5, eroded
+  21x21): V autocorrelation at lags 2/4/8/16 px, high-pass std (V minus its 9x9 box mean), V
+  std and median; contour roughness (perimeter / perimeter after a sigma-15 px blur); floor
+  noise (Gaussian-equivalent, grey DN); '!' marks a rendered value outside the real range;
+- the image error e = 1 - NMI between: two frames of the same state (noise only), the initial
+  and the desired state, the desired state from two seeds; and between every pair of real
+  images.
+
+--figure writes the real image (--figure-real, default ref.png) beside the first scene's
+desired image, both as the controller sees them. It contains the real image: keep it out of
+the repository.";
+
+/// Arguments of `sandservo realism`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = AFTER_HELP)]
+pub struct Args {
+    /// Scenes to render (built-in names or TOML files), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "push_c")]
+    pub scenes: Vec<String>,
+    /// The two seeds (sand packing and camera noise), comma-separated.
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [1u64, 2])]
+    pub seeds: Vec<u64>,
+    /// Write the side-by-side picture (real | rendered) to this PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub figure: Option<PathBuf>,
+    /// The real image of the picture (file name in the real data's `images/`).
+    #[arg(long, default_value = "ref.png")]
+    pub figure_real: String,
+    /// Also write every figure as JSON to this file.
+    #[arg(long, value_name = "FILE.json")]
+    pub json: Option<PathBuf>,
+}
+
+fn row(name: &str, s: &LookStatistics, flags: &[String]) -> String {
+    let ac = s
+        .autocorrelation
+        .iter()
+        .map(|a| format!("{a:.2}"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let mark = if flags.is_empty() { "" } else { " !" };
+    format!(
+        "| {name} | {ac} | {:.2} | {:.2} | {:.0} | {:.3} | {:.2} |{mark}",
+        s.highpass_std_dn, s.v_std_dn, s.v_median_dn, s.contour_roughness, s.floor_noise_dn
+    )
+}
+
+/// Runs the comparison.
+pub fn run(args: &Args) -> Result<()> {
+    let contract = LookContract::default();
+    let real_dir = real_data::dir().with_context(|| {
+        format!(
+            "real data not found (set {} to the folder holding images/)",
+            real_data::ENV_DIR
+        )
+    })?;
+    let real = realism::real_images(&real_dir)?;
+    let mut json = serde_json::Map::new();
+
+    println!(
+        "| image | V autocorrelation at lags {AUTOCORRELATION_LAGS_PX:?} px | high-pass std (DN) | V std (DN) | V median | contour roughness | floor noise (DN) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut real_json = serde_json::Map::new();
+    for r in &real {
+        let s = realism::look(&r.name, &r.rgb)?;
+        println!("{}", row(&format!("real {}", r.name), &s, &[]));
+        real_json.insert(r.name.clone(), serde_json::to_value(s)?);
+    }
+    json.insert("real_look".into(), real_json.into());
+
+    let (seed, other_seed) = (args.seeds[0], args.seeds[1]);
+    let mut renders = Vec::new();
+    let mut scene_json = serde_json::Map::new();
+    for name in &args.scenes {
+        let scene = Scene::load(name).with_context(|| format!("scene {name}"))?;
+        eprintln!(
+            "realism: rendering {} (seeds {seed}, {other_seed}) ...",
+            scene.name
+        );
+        let r = realism::render_scene(&scene, seed, other_seed)?;
+        let mut looks = serde_json::Map::new();
+        for (what, img) in [
+            ("initial", &r.initial),
+            ("desired", &r.desired),
+            ("desired, other seed", &r.desired_other_seed),
+        ] {
+            let s = realism::look(&format!("{} {what}", scene.name), img)?;
+            let flags = contract.violations(&s);
+            println!("{}", row(&format!("sim {} {what}", scene.name), &s, &flags));
+            for f in &flags {
+                eprintln!("realism: {} {what}: {f}", scene.name);
+            }
+            looks.insert(what.into(), serde_json::to_value(s)?);
+        }
+        let e = r.error_scale()?;
+        scene_json.insert(
+            scene.name.clone(),
+            serde_json::json!({ "look": looks, "error": e }),
+        );
+        renders.push(r);
+    }
+    json.insert("scenes".into(), scene_json.into());
+
+    println!();
+    println!(
+        "| scene | e, same state, two frames (noise only) | e, initial vs desired | e, desired from seeds {seed} and {other_seed} |"
+    );
+    println!("|---|---|---|---|");
+    for r in &renders {
+        let e = r.error_scale()?;
+        println!(
+            "| {} | {:.3} | {:.3} | {:.3} |",
+            r.scene, e.noise_only, e.initial_vs_desired, e.desired_two_seeds
+        );
+    }
+    println!();
+    println!("| real pair (current, desired) | e |");
+    println!("|---|---|");
+    let pairs = realism::real_pair_errors(&real)?;
+    for (a, b, e) in &pairs {
+        println!("| {a}, {b} | {e:.3} |");
+    }
+    json.insert(
+        "real_pairs".into(),
+        serde_json::to_value(
+            pairs
+                .iter()
+                .map(|(a, b, e)| serde_json::json!({ "current": a, "desired": b, "error": e }))
+                .collect::<Vec<_>>(),
+        )?,
+    );
+
+    if let (Some(path), Some(first)) = (&args.figure, renders.first()) {
+        let real_img = real
+            .iter()
+            .find(|r| r.name == args.figure_real)
+            .with_context(|| {
+                format!(
+                    "no real image {} in {}",
+                    args.figure_real,
+                    real_dir.display()
+                )
+            })?;
+        let picture = realism::side_by_side(&real_img.rgb, &first.desired)?;
+        picture
+            .save(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        eprintln!(
+            "realism: wrote {} (real {} | sim {} desired)",
+            path.display(),
+            real_img.name,
+            first.scene
+        );
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&json)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,258 @@
+//! How close the simulated camera is to the real one: the look of rendered and real images
+//! ([`look_statistics`]), and the image error `e_k` on the scale of the real pairs.
+//!
+//! `e_k` should respond to the shape of the sand, not to which grains moved or to how one
+//! packing differs from another. [`ErrorScale`] measures that on a scene: the error between
+//! two frames of the same state (sensor noise only: the floor under `e_k`), between the
+//! initial and the desired state (what the loop has to close), and between the desired
+//! state built from two seeds (the same shape, another packing: how much of `e_k` is
+//! packing texture rather than shape). The real pairs in `shared/real/images` give the
+//! scale these must live on.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use image::RgbImage;
+use sandservo_controller::metrics::{LookStatistics, image_error_rgb, look_statistics};
+use sandservo_controller::params::ErrorParams;
+use sandservo_scenes::Scene;
+use sandservo_sim::render::{CameraEffects, RenderConfig};
+use sandservo_sim::{SimConfig, scenario};
+
+/// Rendered images of one scene, as the camera sees them (tool at home, real sensor).
+#[derive(Debug, Clone)]
+pub struct SceneRenders {
+    /// Scene name.
+    pub scene: String,
+    /// The seed of the first rendering (sand packing and camera noise).
+    pub seed: u64,
+    /// The settled initial state, first frame.
+    pub initial: RgbImage,
+    /// The same state, the next frame (other sensor noise).
+    pub initial_again: RgbImage,
+    /// The desired state `I*`.
+    pub desired: RgbImage,
+    /// The desired state built from the other seed (another packing of the same shape).
+    pub desired_other_seed: RgbImage,
+    /// The other seed.
+    pub other_seed: u64,
+}
+
+/// The image errors of [`SceneRenders`] (`e = 1 - NMI`, the controller's default error).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ErrorScale {
+    /// The same state in two frames: sensor noise only.
+    pub noise_only: f64,
+    /// The initial against the desired state (same seed).
+    pub initial_vs_desired: f64,
+    /// The desired state from two seeds.
+    pub desired_two_seeds: f64,
+}
+
+/// Renders `scene` with the real camera: its initial state twice and its desired state, with
+/// the sand built from `seed`, and the desired state again from `other_seed`.
+pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRenders> {
+    let prepare = |seed: u64| -> Result<scenario::Scenario> {
+        let mut scene = scene.clone();
+        scene.seed = seed;
+        let render = RenderConfig {
+            effects: CameraEffects::realsense(seed),
+            ..RenderConfig::default()
+        };
+        scenario::prepare(&scene, SimConfig::default(), render)
+            .with_context(|| format!("preparing scene `{}` with seed {seed}", scene.name))
+    };
+    let mut first = prepare(seed)?;
+    let view = first.world.view();
+    let initial = first.renderer.render_colour(&view)?;
+    let initial_again = first.renderer.render_colour(&view)?;
+    let desired = first.desired.clone();
+    drop(view);
+    let second = prepare(other_seed)?;
+    Ok(SceneRenders {
+        scene: scene.name.clone(),
+        seed,
+        initial,
+        initial_again,
+        desired,
+        desired_other_seed: second.desired,
+        other_seed,
+    })
+}
+
+impl SceneRenders {
+    /// The image errors between its renders.
+    pub fn error_scale(&self) -> Result<ErrorScale> {
+        let p = ErrorParams::default();
+        Ok(ErrorScale {
+            noise_only: image_error_rgb(&self.initial_again, &self.initial, &p)?,
+            initial_vs_desired: image_error_rgb(&self.initial, &self.desired, &p)?,
+            desired_two_seeds: image_error_rgb(&self.desired_other_seed, &self.desired, &p)?,
+        })
+    }
+}
+
+/// One real image of `shared/real/images`, by file name.
+#[derive(Debug, Clone)]
+pub struct RealImage {
+    /// File name (`ref.png`, ...).
+    pub name: String,
+    /// The image.
+    pub rgb: RgbImage,
+}
+
+/// The real images (`*.png`) of `dir/images`, sorted by name.
+pub fn real_images(dir: &Path) -> Result<Vec<RealImage>> {
+    let images = dir.join("images");
+    let mut names: Vec<String> = std::fs::read_dir(&images)
+        .with_context(|| format!("reading {}", images.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    names.sort();
+    if names.is_empty() {
+        bail!("no PNG image in {}", images.display());
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let path = images.join(&name);
+            let rgb = image::open(&path)
+                .with_context(|| format!("reading {}", path.display()))?
+                .to_rgb8();
+            Ok(RealImage { name, rgb })
+        })
+        .collect()
+}
+
+/// The image error between every pair of real images (`a` as current, `b` as desired, names
+/// in order), sorted by names.
+pub fn real_pair_errors(real: &[RealImage]) -> Result<Vec<(String, String, f64)>> {
+    let p = ErrorParams::default();
+    let mut out = Vec::new();
+    for (i, a) in real.iter().enumerate() {
+        for b in &real[i + 1..] {
+            if a.rgb.dimensions() != b.rgb.dimensions() {
+                continue;
+            }
+            out.push((
+                a.name.clone(),
+                b.name.clone(),
+                image_error_rgb(&a.rgb, &b.rgb, &p)?,
+            ));
+        }
+    }
+    Ok(out)
+}
+
+/// The real images' range of each statistic the rendered ones are held to (issue 10's
+/// contract: measured on the five real images of `shared/real/images`, with a little slack
+/// on the high-pass std). Settled and pushed sand only: the tapped `ref_tap2.png`'s contour
+/// (1.34) is not held to the roughness bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LookContract {
+    /// Lowest autocorrelation of V at lag 8 px.
+    pub min_autocorrelation_lag8: f64,
+    /// Lowest autocorrelation of V at lag 16 px.
+    pub min_autocorrelation_lag16: f64,
+    /// High-pass std range, DN.
+    pub highpass_std_dn: [f64; 2],
+    /// V std range, DN.
+    pub v_std_dn: [f64; 2],
+    /// Highest contour roughness.
+    pub max_contour_roughness: f64,
+    /// Floor noise range, DN.
+    pub floor_noise_dn: [f64; 2],
+}
+
+impl Default for LookContract {
+    fn default() -> Self {
+        LookContract {
+            min_autocorrelation_lag8: 0.44,
+            min_autocorrelation_lag16: 0.31,
+            highpass_std_dn: [5.0, 7.8],
+            v_std_dn: [12.0, 17.0],
+            max_contour_roughness: 1.12,
+            floor_noise_dn: [0.5, 1.2],
+        }
+    }
+}
+
+impl LookContract {
+    /// The statistics of `s` outside the contract, as sentences (empty: it holds).
+    pub fn violations(&self, s: &LookStatistics) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut check = |ok: bool, what: String| {
+            if !ok {
+                out.push(what);
+            }
+        };
+        let within = |x: f64, r: [f64; 2]| x >= r[0] && x <= r[1];
+        check(
+            s.autocorrelation[2] >= self.min_autocorrelation_lag8,
+            format!(
+                "lag-8 autocorrelation {:.3} < {}",
+                s.autocorrelation[2], self.min_autocorrelation_lag8
+            ),
+        );
+        check(
+            s.autocorrelation[3] >= self.min_autocorrelation_lag16,
+            format!(
+                "lag-16 autocorrelation {:.3} < {}",
+                s.autocorrelation[3], self.min_autocorrelation_lag16
+            ),
+        );
+        check(
+            within(s.highpass_std_dn, self.highpass_std_dn),
+            format!(
+                "high-pass std {:.2} DN outside {:?}",
+                s.highpass_std_dn, self.highpass_std_dn
+            ),
+        );
+        check(
+            within(s.v_std_dn, self.v_std_dn),
+            format!("V std {:.2} DN outside {:?}", s.v_std_dn, self.v_std_dn),
+        );
+        check(
+            s.contour_roughness <= self.max_contour_roughness,
+            format!(
+                "contour roughness {:.3} > {}",
+                s.contour_roughness, self.max_contour_roughness
+            ),
+        );
+        check(
+            within(s.floor_noise_dn, self.floor_noise_dn),
+            format!(
+                "floor noise {:.2} DN outside {:?}",
+                s.floor_noise_dn, self.floor_noise_dn
+            ),
+        );
+        out
+    }
+}
+
+/// The look statistics of `img`, named.
+pub fn look(name: &str, img: &RgbImage) -> Result<LookStatistics> {
+    look_statistics(img).with_context(|| format!("look statistics of {name}"))
+}
+
+/// `left` and `right` side by side with a 4 px grey gap (same height required).
+pub fn side_by_side(left: &RgbImage, right: &RgbImage) -> Result<RgbImage> {
+    if left.height() != right.height() {
+        bail!(
+            "side by side needs equal heights, got {} and {} px",
+            left.height(),
+            right.height()
+        );
+    }
+    let gap = 4;
+    let mut out = RgbImage::from_pixel(
+        left.width() + gap + right.width(),
+        left.height(),
+        image::Rgb([128, 128, 128]),
+    );
+    image::imageops::replace(&mut out, left, 0, 0);
+    image::imageops::replace(&mut out, right, i64::from(left.width() + gap), 0);
+    Ok(out)
+}

@@ -1,0 +1,99 @@
+//! Rendered images look like the real ones: on every full-size scene (its settled initial
+//! state and its desired state) the look statistics (luminance autocorrelation, high-pass and
+//! V std, contour roughness, floor noise) fall inside the real images' ranges, and the real
+//! images themselves satisfy the contract (so it measures what the real camera shows). The
+//! image error lives on the paper's scale: two frames of one state are closer than the
+//! initial and the desired state, which lie as far apart as the paper's initial errors.
+
+use sandservo::realism::{self, LookContract};
+use sandservo::scenes::{Scene, builtin, real_data};
+use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
+
+/// The built-in scenes at the real setup's scale: its 640 x 480 camera over a sandbox at
+/// least 40 cm long (the small test scenes put a lower camera over a 24 x 18 cm box).
+fn full_size_scenes() -> Vec<Scene> {
+    builtin()
+        .iter()
+        .filter_map(|b| Scene::builtin(b.name).ok())
+        .filter(|s| {
+            s.camera.width_px == 640
+                && s.camera.height_px == 480
+                && s.sandbox.inner_size_m[0] >= 0.4
+        })
+        .collect()
+}
+
+fn renders_or_skip(test: &str, scene: &Scene) -> Option<realism::SceneRenders> {
+    match realism::render_scene(scene, 1, 2) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            let no_adapter = format!("{e:#}").contains("no wgpu adapter");
+            if no_adapter && !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") {
+                eprintln!("{test}: skipped: {e:#}");
+                None
+            } else {
+                panic!("{test}: {}: {e:#}", scene.name)
+            }
+        }
+    }
+}
+
+#[test]
+fn real_images_satisfy_the_look_contract() {
+    let test = "real_images_satisfy_the_look_contract";
+    let Some(dir) = real_data::dir_or_skip(test) else {
+        return;
+    };
+    let contract = LookContract::default();
+    let real = realism::real_images(&dir).expect("real images");
+    assert!(real.len() >= 5, "{test}: {} real images", real.len());
+    for r in &real {
+        let s = realism::look(&r.name, &r.rgb).expect("statistics");
+        eprintln!("{test}: {}: {s:?}", r.name);
+        let mut v = contract.violations(&s);
+        // The tapped target's contour is the one real exception to the roughness bound
+        // (pushed and settled sand only).
+        if r.name == "ref_tap2.png" {
+            v.retain(|f| !f.starts_with("contour roughness"));
+        }
+        assert!(v.is_empty(), "{test}: {}: {v:?}", r.name);
+    }
+}
+
+#[test]
+fn rendered_full_size_scenes_look_like_the_real_images() {
+    let test = "rendered_full_size_scenes_look_like_the_real_images";
+    let scenes = full_size_scenes();
+    assert!(!scenes.is_empty(), "{test}: no full-size built-in scene");
+    let contract = LookContract::default();
+    for scene in &scenes {
+        let Some(r) = renders_or_skip(test, scene) else {
+            return;
+        };
+        for (what, img) in [("initial", &r.initial), ("desired", &r.desired)] {
+            let s = realism::look(what, img).expect("statistics");
+            eprintln!("{test}: {} {what}: {s:?}", scene.name);
+            let v = contract.violations(&s);
+            assert!(v.is_empty(), "{test}: {} {what}: {v:?}", scene.name);
+        }
+        let e = r.error_scale().expect("errors");
+        eprintln!("{test}: {}: {e:?}", scene.name);
+        assert!(
+            e.noise_only < 0.45,
+            "{test}: {}: noise-only error {:.3} (target < 0.45)",
+            scene.name,
+            e.noise_only
+        );
+        assert!(
+            (0.5..=0.8).contains(&e.initial_vs_desired),
+            "{test}: {}: e(initial, desired) {:.3} (target 0.5-0.8)",
+            scene.name,
+            e.initial_vs_desired
+        );
+        assert!(
+            e.noise_only < e.initial_vs_desired,
+            "{test}: {}: {e:?}",
+            scene.name
+        );
+    }
+}
