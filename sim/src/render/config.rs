@@ -146,7 +146,8 @@ impl Default for Lighting {
 pub struct CameraEffects {
     /// Seed of every random draw; frame `k` of a renderer draws from `(seed, k)`.
     pub seed: u64,
-    /// Standard deviation of the optics' blur (a 3x3 Gaussian), pixels; 0: none.
+    /// Standard deviation of the optics' blur, pixels (a Gaussian over the pixel and its 4
+    /// neighbours; at most 0.7 px, where the corners would take over 2 %); 0: none.
     pub blur_sigma_px: f32,
     /// Standard deviation of additive sensor noise per channel, digital numbers (0..255).
     pub noise_std_dn: f32,
@@ -193,15 +194,15 @@ impl CameraEffects {
             || self.white_balance_jitter > 0.0
     }
 
-    /// The 3x3 blur's weights: centre, edge, corner (summing to 1 over the 9 taps).
-    pub fn blur_weights(&self) -> [f32; 3] {
+    /// The blur's weights: centre and each of the 4 neighbours (summing to 1 over the 5
+    /// taps).
+    pub fn blur_weights(&self) -> [f32; 2] {
         if self.blur_sigma_px <= 0.0 {
-            return [1.0, 0.0, 0.0];
+            return [1.0, 0.0];
         }
-        let g = |d2: f32| (-d2 / (2.0 * self.blur_sigma_px * self.blur_sigma_px)).exp();
-        let (c, e, k) = (1.0, g(1.0), g(2.0));
-        let sum = c + 4.0 * e + 4.0 * k;
-        [c / sum, e / sum, k / sum]
+        let e = (-1.0 / (2.0 * self.blur_sigma_px * self.blur_sigma_px)).exp();
+        let sum = 1.0 + 4.0 * e;
+        [1.0 / sum, e / sum]
     }
 }
 
@@ -316,7 +317,7 @@ impl RenderConfig {
         }
         let e = &self.effects;
         in_range("effects.noise_std_dn", e.noise_std_dn, 0.0, 64.0)?;
-        in_range("effects.blur_sigma_px", e.blur_sigma_px, 0.0, 2.0)?;
+        in_range("effects.blur_sigma_px", e.blur_sigma_px, 0.0, 0.7)?;
         in_range("effects.exposure_jitter", e.exposure_jitter, 0.0, 0.5)?;
         in_range(
             "effects.white_balance_jitter",

@@ -847,8 +847,8 @@ impl Renderer {
             }
         }
         self.globals.gains = [gains[0], gains[1], gains[2], e.noise_std_dn / 255.0];
-        let [bc, be, bk] = e.blur_weights();
-        self.globals.blur = [bc, be, bk, 0.0];
+        let [bc, be] = e.blur_weights();
+        self.globals.blur = [bc, be, 0.0, 0.0];
         self.globals.seeds = [
             e.seed as u32,
             (e.seed >> 32) as u32,

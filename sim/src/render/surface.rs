@@ -46,34 +46,77 @@ pub(crate) fn surface_reach_px(params: &SurfaceParams) -> usize {
     2 * params.radius_px + 1
 }
 
+/// Sums over a window: grains present, their heights (um), their albedo bytes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Acc {
+    height_um: i64,
+    grains: i32,
+    albedo: i32,
+}
+
+impl Acc {
+    fn add(&mut self, o: &Acc) {
+        self.height_um += o.height_um;
+        self.grains += o.grains;
+        self.albedo += o.albedo;
+    }
+
+    fn sub(&mut self, o: &Acc) {
+        self.height_um -= o.height_um;
+        self.grains -= o.grains;
+        self.albedo -= o.albedo;
+    }
+}
+
+/// How many taps of a 1-D tent (two boxes of half-width `r`, weights `1, 2, ..., 2r + 1,
+/// ..., 1`) centred on each of `out.len()` positions, the first at `start`, fall inside
+/// `0..len`.
+fn tent_inside(start: isize, len: usize, r: usize, out: &mut [i64]) {
+    let r = r as isize;
+    let n = 2 * r + 1;
+    for (k, o) in out.iter_mut().enumerate() {
+        let c = start + k as isize;
+        let mut s = 0;
+        for d in -2 * r..=2 * r {
+            let x = c + d;
+            if x >= 0 && (x as usize) < len {
+                s += n - d.abs();
+            }
+        }
+        *o = s as i64;
+    }
+}
+
 /// Reusable allocations of the surface pass.
 #[derive(Debug, Default)]
 pub(crate) struct SurfaceScratch {
-    /// Per window pixel: grain present (0/1), height (um), albedo byte, inside the image (0/1).
-    src: Vec<[i64; 4]>,
+    /// Per window pixel: the grain seen (if any).
+    src: Vec<Acc>,
     /// After the horizontal tent.
-    horizontal: Vec<[i64; 4]>,
+    horizontal: Vec<Acc>,
+    /// After the first vertical box.
+    mid: Vec<Acc>,
     /// After the vertical tent.
-    sums: Vec<[i64; 4]>,
+    sums: Vec<Acc>,
+    /// Tent taps inside the image along u and v, per pixel of the height window.
+    inside_u: Vec<i64>,
+    inside_v: Vec<i64>,
     /// Smoothed height of each pixel of the window grown by 1, m (NaN: not sand).
     height_m: Vec<f32>,
 }
 
 /// One box filter of half-width `r` along a line: `out[i] = sum(input[i..=i + 2r])`, with
 /// `out.len() == input.len() - 2r`. Integer running sums: exact in any order.
-fn box_line(input: &[[i64; 4]], r: usize, out: &mut [[i64; 4]]) {
+fn box_line(input: &[Acc], r: usize, out: &mut [Acc]) {
     let n = 2 * r + 1;
-    let mut acc = [0i64; 4];
+    let mut acc = Acc::default();
     for x in &input[..n] {
-        for c in 0..4 {
-            acc[c] += x[c];
-        }
+        acc.add(x);
     }
     out[0] = acc;
     for i in 1..out.len() {
-        for c in 0..4 {
-            acc[c] += input[i + n - 1][c] - input[i - 1][c];
-        }
+        acc.add(&input[i + n - 1]);
+        acc.sub(&input[i - 1]);
         out[i] = acc;
     }
 }
@@ -96,6 +139,40 @@ pub(crate) struct SurfaceOut<'a> {
     /// World normal `x, y` as `n * 0.5 + 0.5`, cavity `0..1`, albedo byte; alpha 0 where the
     /// surface is not sand.
     pub packed: &'a mut [u32],
+}
+
+/// One box filter of half-width `r` down the columns of a row-major `input` of rows
+/// `width` long: output row `j` sums input rows `j..=j + 2r`. In parallel over bands of
+/// output rows, each starting its sliding sums afresh (integers: the same result for any
+/// banding).
+fn box_columns(input: &[Acc], width: usize, r: usize, out: &mut [Acc]) {
+    let n = 2 * r + 1;
+    let rows_out = out.len() / width;
+    let band_rows = rows_out
+        .div_ceil(2 * rayon::current_num_threads().max(1))
+        .max(1);
+    out.par_chunks_mut(band_rows * width)
+        .enumerate()
+        .for_each(|(b, band)| {
+            let j0 = b * band_rows;
+            let mut acc = vec![Acc::default(); width];
+            for j in j0..j0 + n {
+                for (a, x) in acc.iter_mut().zip(&input[j * width..(j + 1) * width]) {
+                    a.add(x);
+                }
+            }
+            band[..width].copy_from_slice(&acc);
+            for k in 1..band.len() / width {
+                let j = j0 + k;
+                let add = &input[(j + n - 1) * width..(j + n) * width];
+                let sub = &input[(j - 1) * width..j * width];
+                for ((a, x), y) in acc.iter_mut().zip(add).zip(sub) {
+                    a.add(x);
+                    a.sub(y);
+                }
+                band[k * width..(k + 1) * width].copy_from_slice(&acc);
+            }
+        });
 }
 
 /// Reconstructs the surface over `rect` from the splat's buffers, writing every pixel of
@@ -133,7 +210,7 @@ pub(crate) fn reconstruct(
 
     // 1. The window's source values.
     scratch.src.clear();
-    scratch.src.resize(sw * sh, [0; 4]);
+    scratch.src.resize(sw * sh, Acc::default());
     scratch
         .src
         .par_chunks_mut(sw)
@@ -150,73 +227,61 @@ pub(crate) fn reconstruct(
                 }
                 let idx = v as usize * w + u as usize;
                 let d = grain_depth_m[idx];
-                *s = if d < EMPTY_DEPTH_M {
-                    let height_um = ((cam_h - d) * 1e6).round() as i64;
-                    [1, height_um, i64::from(grain_attr[idx] & 0xff), 1]
-                } else {
-                    [0, 0, 0, 1]
-                };
+                if d < EMPTY_DEPTH_M {
+                    *s = Acc {
+                        height_um: ((cam_h - d) * 1e6).round() as i64,
+                        grains: 1,
+                        albedo: (grain_attr[idx] & 0xff) as i32,
+                    };
+                }
             }
         });
 
     // 2. The tent along rows (two boxes), in parallel over rows.
     let tw = hw;
     scratch.horizontal.clear();
-    scratch.horizontal.resize(sh * tw, [0; 4]);
+    scratch.horizontal.resize(sh * tw, Acc::default());
     scratch
         .horizontal
         .par_chunks_mut(tw)
         .zip(scratch.src.par_chunks(sw))
         .for_each_init(Vec::new, |tmp, (out, src)| {
             tmp.clear();
-            tmp.resize(sw - 2 * r, [0; 4]);
+            tmp.resize(sw - 2 * r, Acc::default());
             box_line(src, r, tmp);
             box_line(tmp, r, out);
         });
 
     // 3. The tent along columns: sliding sums over rows, all columns at once.
     let th = hh;
-    let mut mid = vec![[0i64; 4]; (sh - 2 * r) * tw];
-    let vertical = |input: &[[i64; 4]], rows_in: usize, out: &mut [[i64; 4]]| {
-        let n = 2 * r + 1;
-        let rows_out = rows_in - 2 * r;
-        let mut acc = vec![[0i64; 4]; tw];
-        for j in 0..n {
-            for (a, x) in acc.iter_mut().zip(&input[j * tw..(j + 1) * tw]) {
-                for c in 0..4 {
-                    a[c] += x[c];
-                }
-            }
-        }
-        out[..tw].copy_from_slice(&acc);
-        for j in 1..rows_out {
-            let (add, sub) = (
-                &input[(j + n - 1) * tw..(j + n) * tw],
-                &input[(j - 1) * tw..j * tw],
-            );
-            for ((a, x), y) in acc.iter_mut().zip(add).zip(sub) {
-                for c in 0..4 {
-                    a[c] += x[c] - y[c];
-                }
-            }
-            out[j * tw..(j + 1) * tw].copy_from_slice(&acc);
-        }
-    };
-    vertical(&scratch.horizontal, sh, &mut mid);
+    let mut mid = std::mem::take(&mut scratch.mid);
+    mid.clear();
+    mid.resize((sh - 2 * r) * tw, Acc::default());
+    box_columns(&scratch.horizontal, tw, r, &mut mid);
     scratch.sums.clear();
-    scratch.sums.resize(th * tw, [0; 4]);
-    vertical(&mid, sh - 2 * r, &mut scratch.sums);
+    scratch.sums.resize(th * tw, Acc::default());
+    box_columns(&mid, tw, r, &mut scratch.sums);
+    scratch.mid = mid;
 
     // 4. Smoothed height where the neighbourhood is at least half grain (of its part inside
     //    the image: the image border is no edge of the sand).
+    scratch.inside_u.resize(tw, 0);
+    scratch.inside_v.resize(th, 0);
+    tent_inside(hu0, w, r, &mut scratch.inside_u);
+    tent_inside(hv0, h, r, &mut scratch.inside_v);
     scratch.height_m.clear();
-    scratch.height_m.extend(scratch.sums.iter().map(|s| {
-        if s[0] > 0 && 2 * s[0] >= s[3] {
-            (s[1] as f64 / s[0] as f64 * 1e-6) as f32
-        } else {
-            f32::NAN
-        }
-    }));
+    let (iu, iv) = (&scratch.inside_u, &scratch.inside_v);
+    scratch
+        .height_m
+        .extend(scratch.sums.iter().enumerate().map(|(k, s)| {
+            let inside = iu[k % tw] * iv[k / tw];
+            let grains = i64::from(s.grains);
+            if grains > 0 && 2 * grains >= inside {
+                (s.height_um as f64 / grains as f64 * 1e-6) as f32
+            } else {
+                f32::NAN
+            }
+        }));
 
     // 5. Normals, cavity, albedo and the merge with the box and table, per pixel of `rect`.
     let [ax_u, ax_v] = cam.image_axes_world();
@@ -256,7 +321,7 @@ pub(crate) fn reconstruct(
                     let gd = grain_depth_m[idx];
                     // The mean albedo byte of the grains around (s[0] > 0 on sand).
                     let s = sums[hc];
-                    let mean_albedo = s[2] as f32 / s[0].max(1) as f32;
+                    let mean_albedo = s.albedo as f32 / s.grains.max(1) as f32;
                     let (cavity, tex) = if gd < EMPTY_DEPTH_M {
                         let raw_height = cam_h - gd;
                         let tex = ((grain_attr[idx] >> 8) & 0xff) as f32 / 127.5 - 1.0;
@@ -290,13 +355,40 @@ mod tests {
 
     #[test]
     fn box_line_sums_each_window() {
-        let input: Vec<[i64; 4]> = (0..10).map(|i| [i, 2 * i, 1, i * i]).collect();
-        let mut out = vec![[0; 4]; 6];
+        let input: Vec<Acc> = (0..10)
+            .map(|i| Acc {
+                height_um: i * i,
+                grains: i as i32,
+                albedo: 1,
+            })
+            .collect();
+        let mut out = vec![Acc::default(); 6];
         box_line(&input, 2, &mut out);
         for (i, o) in out.iter().enumerate() {
             let s: i64 = (i as i64..i as i64 + 5).sum();
             let s2: i64 = (i as i64..i as i64 + 5).map(|x| x * x).sum();
-            assert_eq!(*o, [s, 2 * s, 5, s2]);
+            assert_eq!(
+                *o,
+                Acc {
+                    height_um: s2,
+                    grains: s as i32,
+                    albedo: 5
+                }
+            );
         }
+    }
+
+    #[test]
+    fn tent_inside_counts_the_taps_in_the_image() {
+        let r = 2;
+        let full: i64 = (2 * r as i64 + 1).pow(2);
+        let mut out = vec![0; 30];
+        tent_inside(-10, 20, r, &mut out);
+        // Far outside none; at position 0 the taps at -4..-1 (weights 1, 2, 3, 4) are
+        // outside; at 3 only the one at -1 (weight 1); far inside the whole tent.
+        assert_eq!(out[0], 0);
+        assert_eq!(out[10], full - 10);
+        assert_eq!(out[13], full - 1);
+        assert_eq!(out[20], full);
     }
 }

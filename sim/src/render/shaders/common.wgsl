@@ -33,7 +33,7 @@ struct Globals {
     falloff_a: vec4<f32>,
     // x: coefficient of y^2; y, z: image centre (pixels); w: 1 / half the image width.
     falloff_b: vec4<f32>,
-    // The camera blur's 3x3 weights: x centre, y edge, z corner.
+    // The camera blur's weights: x centre, y each of the 4 neighbours; z, w unused.
     blur: vec4<f32>,
 };
 

@@ -20,25 +20,25 @@ fn pcg3d(v_in: vec3<u32>) -> vec3<u32> {
 fn fs_effects(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let px = pixel_index(frag);
     let last = vec2<i32>(g.image.xy) - vec2<i32>(1);
-    var sum = vec3<f32>(0.0);
-    for (var dv = -1; dv <= 1; dv++) {
-        for (var du = -1; du <= 1; du++) {
-            let k = abs(du) + abs(dv);
-            let wgt = select(select(g.blur.z, g.blur.y, k == 1), g.blur.x, k == 0);
-            let q = clamp(px + vec2<i32>(du, dv), vec2<i32>(0), last);
-            sum += wgt * textureLoad(fx_colour, q, 0).rgb;
-        }
+    // The blur: the centre and its 4 neighbours (a Gaussian of sigma <= 0.7 px puts under 2 %
+    // on the corners; their weight goes to the edges).
+    var sum = g.blur.x * textureLoad(fx_colour, px, 0).rgb;
+    if (g.blur.y > 0.0) {
+        let n = textureLoad(fx_colour, clamp(px + vec2<i32>(1, 0), vec2<i32>(0), last), 0).rgb
+            + textureLoad(fx_colour, clamp(px - vec2<i32>(1, 0), vec2<i32>(0), last), 0).rgb
+            + textureLoad(fx_colour, clamp(px + vec2<i32>(0, 1), vec2<i32>(0), last), 0).rgb
+            + textureLoad(fx_colour, clamp(px - vec2<i32>(0, 1), vec2<i32>(0), last), 0).rgb;
+        sum += g.blur.y * n;
     }
     var out = sum * g.gains.rgb;
     if (g.seeds.w != 0u) {
-        // Gaussian noise per channel from two hashes per pixel (Box-Muller), drawn from the
-        // seed and the frame index.
-        let p = vec2<u32>(px);
-        let a = pcg3d(vec3<u32>(p.x, p.y, g.seeds.z ^ g.seeds.x));
-        let b = pcg3d(vec3<u32>(p.y ^ g.seeds.y, p.x, g.seeds.z + 0x9e3779b9u));
-        let u1 = (vec3<f32>(a >> vec3<u32>(8u)) + 0.5) / 16777216.0;
-        let u2 = vec3<f32>(b >> vec3<u32>(8u)) / 16777216.0;
-        out += sqrt(-2.0 * log(u1)) * cos(6.2831853 * u2) * g.gains.w;
+        // Gaussian-like noise per channel, drawn from the seed and the frame index: the sum of
+        // the four bytes of one 32-bit hash (Irwin-Hall, n = 4: mean 510, std 147.8) is
+        // close to normal and needs no transcendental function.
+        let h = pcg3d(vec3<u32>(vec2<u32>(px) ^ vec2<u32>(g.seeds.x, g.seeds.y), g.seeds.z));
+        let bytes = (h & vec3<u32>(255u)) + ((h >> vec3<u32>(8u)) & vec3<u32>(255u))
+            + ((h >> vec3<u32>(16u)) & vec3<u32>(255u)) + (h >> vec3<u32>(24u));
+        out += (vec3<f32>(bytes) - 510.0) / 147.8 * g.gains.w;
     }
     return vec4<f32>(clamp(out, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
 }
