@@ -4,8 +4,8 @@
 //! 10k grains and re-light all 640 x 480 pixels. Instead the renderer works out, from the
 //! grains that changed since the layer was drawn, a rectangle of each stage's output that
 //! can differ, and recomputes just those: the splat of the pixels the changed grains covered
-//! or cover now; their grain occlusion and background merge (a few pixels further); the
-//! relief texels whose taps or shadow march read a re-merged pixel; the lit pixels that read
+//! or cover now; their surface and background merge (the surface filter's reach further);
+//! the relief texels whose taps or shadow march read a re-merged pixel; the lit pixels that read
 //! a re-merged pixel or sample a recomputed relief texel. Every other pixel keeps the value a
 //! whole re-render would give it, so the result is bit for bit that of a whole re-render
 //! (`render_incremental` tests this).
@@ -41,7 +41,7 @@ pub(crate) struct ReliefModel {
 pub(crate) struct DirtyRegion {
     /// Pixels re-splatted (the changed grains' old and new pixel boxes).
     pub splat: PixelRect,
-    /// Pixels whose occlusion and merge are recomputed and uploaded.
+    /// Pixels whose surface and merge are recomputed and uploaded.
     pub merged: PixelRect,
     /// Relief texels recomputed (texel coordinates).
     pub relief: PixelRect,
