@@ -23,7 +23,7 @@ $SANDSERVO_REAL_DATA/images:
 
 --figure writes the real image (--figure-real, default ref.png) beside the first scene's
 desired image, both as the controller sees them. It contains the real image: keep it out of
-the repository.";
+the repository. --sim-figure writes the first scene's initial and desired images side by side.";
 
 /// Arguments of `sandservo realism`.
 #[derive(Debug, clap::Args)]
@@ -38,6 +38,10 @@ pub struct Args {
     /// Write the side-by-side picture (real | rendered) to this PNG.
     #[arg(long, value_name = "FILE.png")]
     pub figure: Option<PathBuf>,
+    /// Write the first scene's initial and desired images side by side to this PNG (rendered
+    /// only: free to commit).
+    #[arg(long, value_name = "FILE.png")]
+    pub sim_figure: Option<PathBuf>,
     /// The real image of the picture (file name in the real data's `images/`).
     #[arg(long, default_value = "ref.png")]
     pub figure_real: String,
@@ -165,6 +169,16 @@ pub fn run(args: &Args) -> Result<()> {
             "realism: wrote {} (real {} | sim {} desired)",
             path.display(),
             real_img.name,
+            first.scene
+        );
+    }
+    if let (Some(path), Some(first)) = (&args.sim_figure, renders.first()) {
+        realism::side_by_side(&first.initial, &first.desired)?
+            .save(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        eprintln!(
+            "realism: wrote {} (sim {} initial | desired)",
+            path.display(),
             first.scene
         );
     }
