@@ -19,7 +19,7 @@
 //! box changed?   [box + table -> geometry G-buffer] -> its depth read back to the CPU
 //! sand changed?  CPU splat -> surface, merged with that depth -> upload -> [relief, 1/8 res]
 //!                -> [shade] -> static layer (only the rectangles the moved grains can change)
-//! every frame:   copy static layer -> [tool] -> ([camera effects]) -> copy -> map -> RGB8 + depth
+//! every frame:   copy static layer -> [tool] -> copy -> map -> RGB8 + depth -> camera effects (CPU)
 //! ```
 //!
 //! Build a [`Renderer`] from a [`Camera`](crate::camera::Camera) and a [`RenderConfig`], then
@@ -37,6 +37,7 @@ pub use renderer::{DepthImage, Frame, RenderStats, Renderer};
 mod adapter;
 mod config;
 mod dirty;
+mod effects;
 mod error;
 pub mod fixtures;
 mod geometry;

@@ -7,7 +7,6 @@ const GEOMETRY_WGSL: &str = include_str!("shaders/geometry.wgsl");
 const RELIEF_WGSL: &str = include_str!("shaders/relief.wgsl");
 const SHADE_WGSL: &str = include_str!("shaders/shade.wgsl");
 const FRAME_WGSL: &str = include_str!("shaders/frame.wgsl");
-const EFFECTS_WGSL: &str = include_str!("shaders/effects.wgsl");
 
 /// Rasterised geometry's albedo and world normal (`xyz * 0.5 + 0.5`).
 pub(crate) const GEO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -32,7 +31,6 @@ pub(crate) struct Pipelines {
     pub relief: wgpu::RenderPipeline,
     pub shade: wgpu::RenderPipeline,
     pub tool: wgpu::RenderPipeline,
-    pub effects: wgpu::RenderPipeline,
 }
 
 /// A texture read with `textureLoad` only: no sampler, so 32-bit float textures are fine.
@@ -193,7 +191,6 @@ impl Pipelines {
         let relief = module(device, "relief.wgsl", RELIEF_WGSL);
         let shade = module(device, "shade.wgsl", SHADE_WGSL);
         let frame = module(device, "frame.wgsl", FRAME_WGSL);
-        let effects = module(device, "effects.wgsl", EFFECTS_WGSL);
         let out_targets = [COLOUR_FORMAT, DEPTH_M_FORMAT];
         Pipelines {
             geometry: pipeline(
@@ -246,19 +243,6 @@ impl Pipelines {
                     fragment_entry: "fs_tool",
                     targets: &out_targets,
                     depth: depth(true, wgpu::CompareFunction::Less),
-                },
-            ),
-            effects: pipeline(
-                device,
-                PipelineSpec {
-                    label: "camera effects",
-                    module: &effects,
-                    layout: &one_texture_pl,
-                    vertex_entry: "vs_fullscreen",
-                    with_vertices: false,
-                    fragment_entry: "fs_effects",
-                    targets: &[COLOUR_FORMAT],
-                    depth: None,
                 },
             ),
             globals_layout,

@@ -3,6 +3,7 @@
 use super::adapter::{self, AdapterSummary, Gpu};
 use super::config::RenderConfig;
 use super::dirty::{self, DirtyRegion, ReliefModel};
+use super::effects;
 use super::error::{RenderError, gpu, invalid_view};
 use super::geometry::{self, Vertex};
 use super::pipelines::{self as pl, Pipelines};
@@ -12,8 +13,6 @@ use super::surface;
 use crate::camera::Camera;
 use crate::view::{SandboxView, SceneView};
 use image::{ImageBuffer, Luma, RgbImage};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 /// A float image of z-depths along the optical axis, metres (the floor reads the camera
 /// height).
@@ -72,13 +71,10 @@ struct Globals {
     light: [f32; 4],
     occlusion: [f32; 4],
     sand_rgb: [f32; 4],
-    gains: [f32; 4],
     image_axes: [f32; 4],
-    seeds: [u32; 4],
     relief: [f32; 4],
     falloff_a: [f32; 4],
     falloff_b: [f32; 4],
-    blur: [f32; 4],
 }
 
 /// The sand and box last rendered into the static layer, compared bit for bit.
@@ -212,11 +208,11 @@ pub struct Renderer {
     static_colour: Target,
     out_colour: Target,
     out_depth: Target,
-    fx_colour: Target,
     relief_group: wgpu::BindGroup,
     shade_group: wgpu::BindGroup,
     tool_group: wgpu::BindGroup,
-    effects_group: wgpu::BindGroup,
+    /// The frame before the camera effects (their blur reads it).
+    effects_scratch: Vec<u8>,
     static_vertices: wgpu::Buffer,
     tool_vertices: wgpu::Buffer,
     tool_capacity: usize,
@@ -324,13 +320,6 @@ impl Renderer {
             rt | src | dst,
             "frame depth",
         );
-        let fx_colour = target(
-            device,
-            size,
-            pl::COLOUR_FORMAT,
-            rt | src,
-            "frame colour with effects",
-        );
         let pipelines = Pipelines::new(device);
         let mut globals = Self::static_globals(camera, &config);
         globals.relief = [
@@ -385,12 +374,6 @@ impl Renderer {
             &[Bound::View(&surface_depth.view)],
             "surface depth (tool)",
         );
-        let effects_group = bind(
-            device,
-            &pipelines.one_texture_layout,
-            &[Bound::View(&out_colour.view)],
-            "frame colour",
-        );
         let vertex_buffer = |n: usize, label: &str| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -437,11 +420,10 @@ impl Renderer {
             static_colour,
             out_colour,
             out_depth,
-            fx_colour,
             relief_group,
             shade_group,
             tool_group,
-            effects_group,
+            effects_scratch: Vec::new(),
             static_vertices,
             tool_vertices,
             tool_capacity,
@@ -500,18 +482,15 @@ impl Renderer {
                 camera.height_m() as f32,
             ],
             sand_rgb: [s[0], s[1], s[2], config.appearance.albedo_contrast],
-            gains: [1.0, 1.0, 1.0, 0.0],
             image_axes: [
                 r[(0, 0)] as f32,
                 r[(0, 1)] as f32,
                 r[(1, 0)] as f32,
                 r[(1, 1)] as f32,
             ],
-            seeds: [0; 4],
             relief: [0.0; 4],
             falloff_a: [f[0], f[1], f[2], f[3]],
             falloff_b: [f[4], cx_img, cy_img, 2.0 / camera.width_px() as f32],
-            blur: [0.0; 4],
         }
     }
 
@@ -709,8 +688,6 @@ impl Renderer {
             self.upload_grain_layer(rect);
             self.globals.occlusion[2] = view.grains.radius_m.max(1e-4);
         }
-        let effects = self.config.effects.any();
-        self.set_frame_effects();
         // Uniforms and vertices written now are visible to the submission below.
         self.gpu
             .queue
@@ -728,15 +705,10 @@ impl Renderer {
             SandUpdate::Region(r) => self.encode_static(&mut encoder, Some(r)),
             SandUpdate::Keep | SandUpdate::KeyOnly => {}
         }
-        self.encode_frame(&mut encoder, effects);
+        self.encode_frame(&mut encoder);
         // Copy the outputs into mappable buffers in the same submission.
-        let colour = if effects {
-            &self.fx_colour
-        } else {
-            &self.out_colour
-        };
         self.colour_readback
-            .copy_from(&mut encoder, &colour.texture);
+            .copy_from(&mut encoder, &self.out_colour.texture);
         if want_depth {
             self.depth_readback
                 .copy_from(&mut encoder, &self.out_depth.texture);
@@ -765,6 +737,13 @@ impl Renderer {
                 }
             }
         })?;
+        let draw = effects::frame_draw(&self.config.effects, self.frame_index);
+        effects::apply(
+            &self.config.effects,
+            &draw,
+            &mut rgb,
+            &mut self.effects_scratch,
+        );
 
         if update != SandUpdate::Keep {
             self.cached.store(view);
@@ -827,34 +806,6 @@ impl Renderer {
                 size,
             );
         }
-    }
-
-    fn set_frame_effects(&mut self) {
-        let e = &self.config.effects;
-        let mut gains = [1.0f32; 3];
-        if e.exposure_jitter > 0.0 || e.white_balance_jitter > 0.0 {
-            let mut rng = ChaCha8Rng::seed_from_u64(
-                e.seed ^ self.frame_index.wrapping_mul(0x9e37_79b9_7f4a_7c15),
-            );
-            let mut normal = || {
-                // Sum of 4 uniforms: a bounded, close-to-normal draw with unit variance.
-                let s: f32 = (0..4).map(|_| rng.random::<f32>()).sum();
-                (s - 2.0) * 3f32.sqrt()
-            };
-            let exposure = 1.0 + e.exposure_jitter * normal();
-            for c in &mut gains {
-                *c = (exposure * (1.0 + e.white_balance_jitter * normal())).max(0.0);
-            }
-        }
-        self.globals.gains = [gains[0], gains[1], gains[2], e.noise_std_dn / 255.0];
-        let [bc, be] = e.blur_weights();
-        self.globals.blur = [bc, be, 0.0, 0.0];
-        self.globals.seeds = [
-            e.seed as u32,
-            (e.seed >> 32) as u32,
-            self.frame_index as u32,
-            u32::from(e.noise_std_dn > 0.0),
-        ];
     }
 
     fn upload_tool(&mut self, view: &SceneView<'_>) {
@@ -1010,7 +961,7 @@ impl Renderer {
         }
     }
 
-    fn encode_frame(&self, encoder: &mut wgpu::CommandEncoder, effects: bool) {
+    fn encode_frame(&self, encoder: &mut wgpu::CommandEncoder) {
         // The cached static layer is the frame's background: a plain copy, no shader.
         let size = self.static_colour.texture.size();
         encoder.copy_texture_to_texture(whole(&self.static_colour), whole(&self.out_colour), size);
@@ -1034,20 +985,6 @@ impl Renderer {
             pass.set_bind_group(1, &self.tool_group, &[]);
             pass.set_vertex_buffer(0, self.tool_vertices.slice(..));
             pass.draw(0..self.tool_mesh.len() as u32, 0..1);
-        }
-        if effects {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("camera effects"),
-                color_attachments: &[attach(&self.fx_colour.view, None)],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipelines.effects);
-            pass.set_bind_group(0, &self.globals_group, &[]);
-            pass.set_bind_group(1, &self.effects_group, &[]);
-            pass.draw(0..3, 0..1);
         }
     }
 }

@@ -90,12 +90,8 @@ fn tent_inside(start: isize, len: usize, r: usize, out: &mut [i64]) {
 /// Reusable allocations of the surface pass.
 #[derive(Debug, Default)]
 pub(crate) struct SurfaceScratch {
-    /// Per window pixel: the grain seen (if any).
-    src: Vec<Acc>,
     /// After the horizontal tent.
     horizontal: Vec<Acc>,
-    /// After the first vertical box.
-    mid: Vec<Acc>,
     /// After the vertical tent.
     sums: Vec<Acc>,
     /// Tent taps inside the image along u and v, per pixel of the height window.
@@ -105,20 +101,80 @@ pub(crate) struct SurfaceScratch {
     height_m: Vec<f32>,
 }
 
-/// One box filter of half-width `r` along a line: `out[i] = sum(input[i..=i + 2r])`, with
-/// `out.len() == input.len() - 2r`. Integer running sums: exact in any order.
-fn box_line(input: &[Acc], r: usize, out: &mut [Acc]) {
+/// The tent (two box filters of half-width `r`) along a line: `out[i]` is the tent-weighted
+/// sum of `input[i..=i + 4r]`, with `out.len() == input.len() - 4r`. One pass, the inner
+/// box's last `2r + 1` sums in `ring`. Integer running sums: exact in any order.
+fn tent_line(input: &[Acc], r: usize, ring: &mut Vec<Acc>, out: &mut [Acc]) {
     let n = 2 * r + 1;
-    let mut acc = Acc::default();
-    for x in &input[..n] {
-        acc.add(x);
+    ring.clear();
+    ring.resize(n, Acc::default());
+    let (mut inner, mut outer) = (Acc::default(), Acc::default());
+    for (j, x) in input.iter().enumerate() {
+        inner.add(x);
+        if j >= n {
+            inner.sub(&input[j - n]);
+        }
+        if j + 1 < n {
+            continue;
+        }
+        // `inner` is the box sum starting at `k`.
+        let k = j + 1 - n;
+        outer.add(&inner);
+        if k >= n {
+            outer.sub(&ring[k % n]);
+        }
+        ring[k % n] = inner;
+        if k + 1 >= n {
+            out[k + 1 - n] = outer;
+        }
     }
-    out[0] = acc;
-    for i in 1..out.len() {
-        acc.add(&input[i + n - 1]);
-        acc.sub(&input[i - 1]);
-        out[i] = acc;
-    }
+}
+
+/// The tent down the columns of a row-major `input` of rows `width` long: output row `j` is
+/// the tent-weighted sum of input rows `j..=j + 4r`. In parallel over bands of output rows,
+/// each starting its running sums afresh (integers: the same result for any banding).
+fn tent_columns(input: &[Acc], width: usize, r: usize, out: &mut [Acc]) {
+    let n = 2 * r + 1;
+    let rows_out = out.len() / width;
+    let band_rows = rows_out
+        .div_ceil(2 * rayon::current_num_threads().max(1))
+        .max(1);
+    out.par_chunks_mut(band_rows * width)
+        .enumerate()
+        .for_each(|(b, band)| {
+            let j0 = b * band_rows;
+            let rows = band.len() / width;
+            let row = |j: usize| &input[j * width..(j + 1) * width];
+            let mut inner = vec![Acc::default(); width];
+            let mut outer = vec![Acc::default(); width];
+            let mut ring = vec![Acc::default(); n * width];
+            for j in j0..j0 + rows + 2 * (n - 1) {
+                for (a, x) in inner.iter_mut().zip(row(j)) {
+                    a.add(x);
+                }
+                if j >= j0 + n {
+                    for (a, x) in inner.iter_mut().zip(row(j - n)) {
+                        a.sub(x);
+                    }
+                }
+                if j + 1 < j0 + n {
+                    continue;
+                }
+                let k = j + 1 - n - j0;
+                let slot = &mut ring[(k % n) * width..(k % n + 1) * width];
+                for ((o, i), old) in outer.iter_mut().zip(&inner).zip(slot.iter_mut()) {
+                    o.add(i);
+                    if k >= n {
+                        o.sub(old);
+                    }
+                    *old = *i;
+                }
+                if k + 1 >= n {
+                    let o = k + 1 - n;
+                    band[o * width..(o + 1) * width].copy_from_slice(&outer);
+                }
+            }
+        });
 }
 
 /// The splat's per-pixel buffers (row-major, one entry per pixel).
@@ -208,62 +264,48 @@ pub(crate) fn reconstruct(
     let (sw, sh) = (hw + 2 * reach, hh + 2 * reach);
     let cam_h = params.camera_height_m;
 
-    // 1. The window's source values.
-    scratch.src.clear();
-    scratch.src.resize(sw * sh, Acc::default());
-    scratch
-        .src
-        .par_chunks_mut(sw)
-        .enumerate()
-        .for_each(|(j, row)| {
-            let v = sv0 + j as isize;
-            if v < 0 || v >= h as isize {
-                return;
-            }
-            for (i, s) in row.iter_mut().enumerate() {
-                let u = su0 + i as isize;
-                if u < 0 || u >= w as isize {
-                    continue;
-                }
-                let idx = v as usize * w + u as usize;
-                let d = grain_depth_m[idx];
-                if d < EMPTY_DEPTH_M {
-                    *s = Acc {
-                        height_um: ((cam_h - d) * 1e6).round() as i64,
-                        grains: 1,
-                        albedo: (grain_attr[idx] & 0xff) as i32,
-                    };
-                }
-            }
-        });
-
-    // 2. The tent along rows (two boxes), in parallel over rows.
+    // 1. The tent along rows, in parallel over the window's rows, from the grains seen.
     let tw = hw;
     scratch.horizontal.clear();
     scratch.horizontal.resize(sh * tw, Acc::default());
     scratch
         .horizontal
         .par_chunks_mut(tw)
-        .zip(scratch.src.par_chunks(sw))
-        .for_each_init(Vec::new, |tmp, (out, src)| {
-            tmp.clear();
-            tmp.resize(sw - 2 * r, Acc::default());
-            box_line(src, r, tmp);
-            box_line(tmp, r, out);
-        });
+        .enumerate()
+        .for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(src, ring), (j, out)| {
+                src.clear();
+                src.resize(sw, Acc::default());
+                let v = sv0 + j as isize;
+                if v >= 0 && v < h as isize {
+                    for (i, s) in src.iter_mut().enumerate() {
+                        let u = su0 + i as isize;
+                        if u < 0 || u >= w as isize {
+                            continue;
+                        }
+                        let idx = v as usize * w + u as usize;
+                        let d = grain_depth_m[idx];
+                        if d < EMPTY_DEPTH_M {
+                            *s = Acc {
+                                height_um: ((cam_h - d) * 1e6).round() as i64,
+                                grains: 1,
+                                albedo: (grain_attr[idx] & 0xff) as i32,
+                            };
+                        }
+                    }
+                }
+                tent_line(src, r, ring, out);
+            },
+        );
 
-    // 3. The tent along columns: sliding sums over rows, all columns at once.
+    // 2. The tent down the columns.
     let th = hh;
-    let mut mid = std::mem::take(&mut scratch.mid);
-    mid.clear();
-    mid.resize((sh - 2 * r) * tw, Acc::default());
-    box_columns(&scratch.horizontal, tw, r, &mut mid);
     scratch.sums.clear();
     scratch.sums.resize(th * tw, Acc::default());
-    box_columns(&mid, tw, r, &mut scratch.sums);
-    scratch.mid = mid;
+    tent_columns(&scratch.horizontal, tw, r, &mut scratch.sums);
 
-    // 4. Smoothed height where the neighbourhood is at least half grain (of its part inside
+    // 3. Smoothed height where the neighbourhood is at least half grain (of its part inside
     //    the image: the image border is no edge of the sand).
     scratch.inside_u.resize(tw, 0);
     scratch.inside_v.resize(th, 0);
@@ -283,7 +325,7 @@ pub(crate) fn reconstruct(
             }
         }));
 
-    // 5. Normals, cavity, albedo and the merge with the box and table, per pixel of `rect`.
+    // 4. Normals, cavity, albedo and the merge with the box and table, per pixel of `rect`.
     let [ax_u, ax_v] = cam.image_axes_world();
     let fx = cam.fx();
     let inv_r = 1.0 / params.grain_radius_m.max(1e-6);
@@ -353,28 +395,48 @@ pub(crate) fn reconstruct(
 mod tests {
     use super::*;
 
+    fn acc(i: i64) -> Acc {
+        Acc {
+            height_um: i * i,
+            grains: i as i32,
+            albedo: 1,
+        }
+    }
+
+    /// The tent-weighted sum of `x[c - 2r..=c + 2r]`, directly.
+    fn tent_direct(x: &[Acc], c: usize, r: usize) -> Acc {
+        let mut s = Acc::default();
+        for d in 0..=4 * r {
+            let wgt = (2 * r + 1) as i64 - (d as i64 - 2 * r as i64).abs();
+            let v = x[c - 2 * r + d];
+            s.height_um += wgt * v.height_um;
+            s.grains += wgt as i32 * v.grains;
+            s.albedo += wgt as i32 * v.albedo;
+        }
+        s
+    }
+
     #[test]
-    fn box_line_sums_each_window() {
-        let input: Vec<Acc> = (0..10)
-            .map(|i| Acc {
-                height_um: i * i,
-                grains: i as i32,
-                albedo: 1,
-            })
-            .collect();
-        let mut out = vec![Acc::default(); 6];
-        box_line(&input, 2, &mut out);
+    fn tent_line_and_columns_match_the_direct_sums() {
+        let r = 2;
+        let input: Vec<Acc> = (0..17).map(|i| acc(i * 7 % 11)).collect();
+        let mut out = vec![Acc::default(); 17 - 4 * r];
+        tent_line(&input, r, &mut Vec::new(), &mut out);
         for (i, o) in out.iter().enumerate() {
-            let s: i64 = (i as i64..i as i64 + 5).sum();
-            let s2: i64 = (i as i64..i as i64 + 5).map(|x| x * x).sum();
-            assert_eq!(
-                *o,
-                Acc {
-                    height_um: s2,
-                    grains: s as i32,
-                    albedo: 5
-                }
-            );
+            assert_eq!(*o, tent_direct(&input, i + 2 * r, r), "at {i}");
+        }
+        // The same line as a column of a 3-wide image, and banded.
+        let width = 3;
+        let grid: Vec<Acc> = input
+            .iter()
+            .flat_map(|a| [*a, Acc::default(), *a])
+            .collect();
+        let mut cols = vec![Acc::default(); (17 - 4 * r) * width];
+        tent_columns(&grid, width, r, &mut cols);
+        for (i, o) in out.iter().enumerate() {
+            assert_eq!(cols[i * width], *o);
+            assert_eq!(cols[i * width + 1], Acc::default());
+            assert_eq!(cols[i * width + 2], *o);
         }
     }
 

@@ -21,20 +21,14 @@ struct Globals {
     occlusion: vec4<f32>,
     // rgb: sand colour of a grain of albedo 1; w: albedo contrast.
     sand_rgb: vec4<f32>,
-    // rgb: this frame's exposure times white-balance gains; w: noise std (0..1 units).
-    gains: vec4<f32>,
     // xy: world direction of image u; zw: world direction of image v.
     image_axes: vec4<f32>,
-    // x, y: effects seed (low, high words), z: frame index, w: 1 when noise is on.
-    seeds: vec4<u32>,
     // xy: size of the relief texture (pixels); z: full-resolution pixels per relief texel.
     relief: vec4<f32>,
     // The luminance field's log coefficients of x, y, x^2, x y (`Lighting::falloff_log`).
     falloff_a: vec4<f32>,
     // x: coefficient of y^2; y, z: image centre (pixels); w: 1 / half the image width.
     falloff_b: vec4<f32>,
-    // The camera blur's weights: x centre, y each of the 4 neighbours; z, w unused.
-    blur: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
