@@ -197,40 +197,6 @@ pub(crate) struct SurfaceOut<'a> {
     pub packed: &'a mut [u32],
 }
 
-/// One box filter of half-width `r` down the columns of a row-major `input` of rows
-/// `width` long: output row `j` sums input rows `j..=j + 2r`. In parallel over bands of
-/// output rows, each starting its sliding sums afresh (integers: the same result for any
-/// banding).
-fn box_columns(input: &[Acc], width: usize, r: usize, out: &mut [Acc]) {
-    let n = 2 * r + 1;
-    let rows_out = out.len() / width;
-    let band_rows = rows_out
-        .div_ceil(2 * rayon::current_num_threads().max(1))
-        .max(1);
-    out.par_chunks_mut(band_rows * width)
-        .enumerate()
-        .for_each(|(b, band)| {
-            let j0 = b * band_rows;
-            let mut acc = vec![Acc::default(); width];
-            for j in j0..j0 + n {
-                for (a, x) in acc.iter_mut().zip(&input[j * width..(j + 1) * width]) {
-                    a.add(x);
-                }
-            }
-            band[..width].copy_from_slice(&acc);
-            for k in 1..band.len() / width {
-                let j = j0 + k;
-                let add = &input[(j + n - 1) * width..(j + n) * width];
-                let sub = &input[(j - 1) * width..j * width];
-                for ((a, x), y) in acc.iter_mut().zip(add).zip(sub) {
-                    a.add(x);
-                    a.sub(y);
-                }
-                band[k * width..(k + 1) * width].copy_from_slice(&acc);
-            }
-        });
-}
-
 /// Reconstructs the surface over `rect` from the splat's buffers, writing every pixel of
 /// `rect` of `out`.
 pub(crate) fn reconstruct(
