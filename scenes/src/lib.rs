@@ -139,7 +139,11 @@ pub struct MaterialSpec {
     /// than quartz (~0.5) gives dry sand's slump (measured: a 4 cm cut wall without cohesion
     /// slumps ~13 mm at 0.3, ~4 mm at 0.35 and barely at 0.5).
     pub friction: f64,
-    /// Granular Bond number `Bo = F_c / (m g)`: cohesion force over grain weight.
+    /// Granular Bond number `Bo = F_c / (m g)`: cohesion force over grain weight. 8: the
+    /// coarse grains stand for many real ones, and kinetic sand pushed by a tool moves as a
+    /// cohesive block. At 2 a 6 cm push left 15 % of its footprint covered (sand slumping
+    /// back and flowing round the tool), at 8 (with the stiffer contacts of `SimConfig`) 2-4 %
+    /// (`sand_physics` tests).
     pub bond_number: f64,
     /// Gap (as a fraction of the radius) at which a liquid bridge breaks. 0.6: kinetic sand's
     /// silicone bridges stretch far; with 0.1 a freshly pushed (dilated) face collapsed back
@@ -155,7 +159,7 @@ impl Default for MaterialSpec {
             grain_radius_m: 0.003,
             grain_density_kg_per_m3: 1600.0,
             friction: 0.3,
-            bond_number: 2.0,
+            bond_number: 8.0,
             cohesion_gap_ratio: 0.6,
             cohesion: true,
         }

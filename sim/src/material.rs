@@ -10,7 +10,7 @@
 //! - cohesion between grains only, of fixed strength while touching, fading to zero at a small
 //!   gap, re-formed on every new contact (bridges break and re-form, which makes the flow ductile);
 //! - stiff contacts (`length_unit` about the grain diameter and a contact natural frequency of
-//!   ~180 Hz) so that cohesion does not sink grains into each other.
+//!   360 Hz) so that cohesion does not sink grains into each other.
 
 use crate::error::{SimError, invalid};
 use sandservo_scenes::MaterialSpec;
@@ -27,7 +27,7 @@ pub struct SandMaterial {
     pub grain_density_kg_per_m3: f64,
     /// Coulomb friction coefficient (grain-grain, grain-box, grain-tool).
     pub friction: f64,
-    /// Granular Bond number `Bo = F_c / (m g)`; `Bo ~ 1-4` matches weak wet sand at mm scale.
+    /// Granular Bond number `Bo = F_c / (m g)` (default 8, see `MaterialSpec::bond_number`).
     pub bond_number: f64,
     /// Bridge rupture gap as a fraction of `r` (cohesion fades linearly to zero at this gap).
     pub cohesion_gap_ratio: f64,
@@ -109,6 +109,10 @@ pub struct SimConfig {
     /// Solver iterations per step (8 keeps overlaps < 0.05 r under cohesion).
     pub solver_iterations: usize,
     /// Contact natural frequency, Hz (Rapier's default 30 Hz is far too soft for mm grains).
+    /// 360 Hz: with cohesion at 8 grain weights, 180 Hz let resting overlaps pass the wake
+    /// threshold ([`SimConfig::wake_overlap_ratio`]), so the activity window woke the whole
+    /// bed and a scripted push on push_c took minutes; the overlap falls with the square of
+    /// the frequency.
     pub contact_natural_frequency_hz: f64,
     /// Contact damping ratio.
     pub contact_damping_ratio: f64,
@@ -156,7 +160,7 @@ impl Default for SimConfig {
         Self {
             dt_s: 1.0 / 120.0,
             solver_iterations: 4,
-            contact_natural_frequency_hz: 180.0,
+            contact_natural_frequency_hz: 360.0,
             contact_damping_ratio: 10.0,
             length_unit_diameters: 1.0,
             activity_margin_m: 0.04,

@@ -411,3 +411,118 @@ fn the_window_is_shallow_behind_a_travelling_tool_and_around_a_still_or_rising_o
     );
     assert!(travel_shallow < travel_full, "and less behind it");
 }
+
+/// A settled bed 20 cm deep (along `-x`) and 14 cm wide with a straight contour at `x = 0`,
+/// in a 42 x 18 cm box, from the packing seed `seed`.
+fn long_bed_world(seed: u64) -> SandWorld {
+    let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid material");
+    let initial = InitialSand::FlatBed {
+        region: RegionM {
+            x_m: [-0.2, 0.0],
+            y_m: [-0.07, 0.07],
+        },
+        height_m: 0.024,
+    };
+    let box_m = [0.42, 0.18];
+    let centers = init::grain_centers(&initial, material.grain_radius_m, box_m, seed);
+    let sandbox = SandboxView {
+        inner_size_m: [box_m[0] as f32, box_m[1] as f32],
+        wall_height_m: 0.06,
+        wall_thickness_m: 0.01,
+    };
+    let mut w = SandWorld::from_parts(
+        material,
+        SimConfig::default(),
+        sandbox,
+        std::f64::consts::PI,
+        &centers,
+        seed,
+        ToolShape::default(),
+        ToolLimits::default(),
+        [0.1, 0.0, 0.07],
+    )
+    .expect("valid world");
+    w.settle(0.5, 1.5).expect("settles");
+    w
+}
+
+/// The fraction of heightmap cells (2 mm) inside `x_m` x `y_m` whose sand is higher than
+/// `min_height_m`.
+fn covered_fraction(w: &SandWorld, x_m: [f64; 2], y_m: [f64; 2], min_height_m: f64) -> f64 {
+    let hm = w.heightmap(0.002);
+    let (mut cells, mut covered) = (0usize, 0usize);
+    for j in 0..hm.ny {
+        for i in 0..hm.nx {
+            let c = hm.cell_center_m(i, j);
+            if c[0] > x_m[0] && c[0] < x_m[1] && c[1] > y_m[0] && c[1] < y_m[1] {
+                cells += 1;
+                if hm.height_m[j * hm.nx + i] > min_height_m {
+                    covered += 1;
+                }
+            }
+        }
+    }
+    covered as f64 / cells.max(1) as f64
+}
+
+#[test]
+fn a_six_cm_push_leaves_a_clean_notch_with_walls_at_its_sides() {
+    // Over three packings (a push is chaotic): the tool's swept footprint is at most 10 %
+    // covered, the sand one grain diameter beside it still stands (the walls are within a
+    // diameter of the footprint's sides), the pushed sand is piled ahead of the tool, and no
+    // grain is lost.
+    let half = ToolShape::default().tip_half_extents_m;
+    let (mut footprint, mut walls, mut ahead) = (0.0, 0.0, 0.0);
+    let seeds = [11u64, 12, 13];
+    for &seed in &seeds {
+        let mut w = long_bed_world(seed);
+        let d = 2.0 * w.material().grain_radius_m;
+        let bed = w.heightmap(0.002).mean_in([-0.15, -0.12], [-0.05, 0.05]);
+        let depth = 0.06;
+        let end_x = -depth + half[0];
+        move_to(&mut w, [0.03, 0.0, 0.07], 0.05, 0.05, 10.0).expect("travel");
+        move_to(&mut w, [0.03, 0.0, 0.002], 0.05, 0.05, 10.0).expect("descend");
+        move_to(&mut w, [end_x, 0.0, 0.002], 0.05, 0.05, 30.0).expect("push");
+        move_to(&mut w, [end_x, 0.0, 0.07], 0.05, 0.05, 10.0).expect("lift");
+        w.settle_local(2.0);
+        let x = [-depth + 0.002, -0.002];
+        let f = covered_fraction(&w, x, [-half[1] + 0.001, half[1] - 0.001], 0.003);
+        let wall = 0.5
+            * (covered_fraction(&w, x, [half[1] + d, half[1] + 2.0 * d], 0.01)
+                + covered_fraction(&w, x, [-half[1] - 2.0 * d, -half[1] - d], 0.01));
+        let pile = w
+            .heightmap(0.002)
+            .mean_in([-depth - 0.02, -depth], [-half[1], half[1]]);
+        eprintln!(
+            "6 cm push, packing {seed}: footprint {:.1} % covered, walls {:.0} % standing, \
+             {:.1} mm piled ahead (bed {:.1} mm)",
+            100.0 * f,
+            100.0 * wall,
+            pile * 1e3,
+            bed * 1e3
+        );
+        footprint += f / seeds.len() as f64;
+        walls += wall / seeds.len() as f64;
+        ahead += (pile - bed) / seeds.len() as f64;
+        assert_no_grain_lost(&w);
+    }
+    eprintln!(
+        "6 cm push, mean of {} packings: footprint {:.1} % covered (target <= 10 %), walls \
+         {:.0} % standing, {:.1} mm above the bed ahead",
+        seeds.len(),
+        100.0 * footprint,
+        100.0 * walls,
+        ahead * 1e3
+    );
+    assert!(
+        footprint <= 0.10,
+        "footprint {:.1} % covered",
+        100.0 * footprint
+    );
+    assert!(walls >= 0.8, "walls {:.0} % standing", 100.0 * walls);
+    assert!(
+        ahead > 0.003,
+        "sand piles ahead of the tool: {:.1} mm",
+        ahead * 1e3
+    );
+}

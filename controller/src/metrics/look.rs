@@ -169,6 +169,46 @@ pub fn look_statistics(img: &RgbImage) -> Result<LookStatistics> {
     })
 }
 
+/// The sand's outer contour as a profile: for each row `v` of `rows_px`, the rightmost column
+/// of the largest sand blob (sand as in [`look_statistics`]: HSV S < 70 and V > 110, opened
+/// 5x5), `None` where the row holds none of it. The letters' desired shapes are compared to
+/// the real ones this way.
+pub fn sand_profile_px(img: &RgbImage, rows_px: &[u32]) -> Result<Vec<Option<u32>>> {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let src = cv::rgb_mat("sand profile image", img)?;
+    let mut hsv = Mat::default();
+    imgproc::cvt_color(&src, &mut hsv, imgproc::COLOR_RGB2HSV, 0)?;
+    let hsv = u8_plane(&hsv)?;
+    let bytes: Vec<u8> = (0..w * h)
+        .map(|i| {
+            if hsv[3 * i + 1] < 70 && hsv[3 * i + 2] > 110 {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    let sand = Mat::new_rows_cols_with_data(h as i32, w as i32, &bytes)?.try_clone()?;
+    let sand = cv::morph(&sand, imgproc::MORPH_OPEN, Kernel::Rect, 5)?;
+    let Some(blob) = largest_blob_mask(&sand)? else {
+        return Ok(vec![None; rows_px.len()]);
+    };
+    let blob = u8_plane(&blob)?;
+    Ok(rows_px
+        .iter()
+        .map(|&v| {
+            let v = v as usize;
+            if v >= h {
+                return None;
+            }
+            (0..w)
+                .rev()
+                .find(|&u| blob[v * w + u] != 0)
+                .map(|u| u as u32)
+        })
+        .collect())
+}
+
 fn erode(mask: &Mat, side_px: u32) -> Result<Mat> {
     let mut out = Mat::default();
     let k = cv::kernel(Kernel::Rect, side_px)?.unwrap_or_default();
