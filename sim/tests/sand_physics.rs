@@ -33,12 +33,24 @@ fn world_nudged(
     config: SimConfig,
     nudge_m: f64,
 ) -> SandWorld {
+    world_seeded(initial, box_m, cohesion, config, nudge_m, 11)
+}
+
+/// A settled world from the packing seed `seed` (see [`world_nudged`]).
+fn world_seeded(
+    initial: &InitialSand,
+    box_m: [f64; 2],
+    cohesion: bool,
+    config: SimConfig,
+    nudge_m: f64,
+    seed: u64,
+) -> SandWorld {
     let spec = MaterialSpec {
         cohesion,
         ..MaterialSpec::default()
     };
     let material = SandMaterial::from_spec(&spec).expect("valid material");
-    let mut centers = init::grain_centers(initial, material.grain_radius_m, box_m, 11);
+    let mut centers = init::grain_centers(initial, material.grain_radius_m, box_m, seed);
     centers[0][0] += nudge_m;
     let sandbox = SandboxView {
         inner_size_m: [box_m[0] as f32, box_m[1] as f32],
@@ -415,7 +427,6 @@ fn the_window_is_shallow_behind_a_travelling_tool_and_around_a_still_or_rising_o
 /// A settled bed 20 cm deep (along `-x`) and 14 cm wide with a straight contour at `x = 0`,
 /// in a 42 x 18 cm box, from the packing seed `seed`.
 fn long_bed_world(seed: u64) -> SandWorld {
-    let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid material");
     let initial = InitialSand::FlatBed {
         region: RegionM {
             x_m: [-0.2, 0.0],
@@ -423,27 +434,14 @@ fn long_bed_world(seed: u64) -> SandWorld {
         },
         height_m: 0.024,
     };
-    let box_m = [0.42, 0.18];
-    let centers = init::grain_centers(&initial, material.grain_radius_m, box_m, seed);
-    let sandbox = SandboxView {
-        inner_size_m: [box_m[0] as f32, box_m[1] as f32],
-        wall_height_m: 0.06,
-        wall_thickness_m: 0.01,
-    };
-    let mut w = SandWorld::from_parts(
-        material,
+    world_seeded(
+        &initial,
+        [0.42, 0.18],
+        true,
         SimConfig::default(),
-        sandbox,
-        std::f64::consts::PI,
-        &centers,
+        0.0,
         seed,
-        ToolShape::default(),
-        ToolLimits::default(),
-        [0.1, 0.0, 0.07],
     )
-    .expect("valid world");
-    w.settle(0.5, 1.5).expect("settles");
-    w
 }
 
 /// The fraction of heightmap cells (2 mm) inside `x_m` x `y_m` whose sand is higher than
