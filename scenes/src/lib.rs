@@ -141,9 +141,8 @@ pub struct MaterialSpec {
     pub friction: f64,
     /// Granular Bond number `Bo = F_c / (m g)`: cohesion force over grain weight. 8: the
     /// coarse grains stand for many real ones, and kinetic sand pushed by a tool moves as a
-    /// cohesive block. At 2 a 6 cm push left 15 % of its footprint covered (sand slumping
-    /// back and flowing round the tool), at 8 (with the stiffer contacts of `SimConfig`) 1-4 %
-    /// (`sand_physics` tests).
+    /// cohesive block, so a push leaves a clean notch instead of sand slumping back into it
+    /// and flowing round the tool (`sand_physics` tests).
     pub bond_number: f64,
     /// Gap (as a fraction of the radius) at which a liquid bridge breaks. 0.6: kinetic sand's
     /// silicone bridges stretch far; with 0.1 a freshly pushed (dilated) face collapsed back

@@ -109,10 +109,9 @@ pub struct SimConfig {
     /// Solver iterations per step (8 keeps overlaps < 0.05 r under cohesion).
     pub solver_iterations: usize,
     /// Contact natural frequency, Hz (Rapier's default 30 Hz is far too soft for mm grains).
-    /// 360 Hz: with cohesion at 8 grain weights, 180 Hz let resting overlaps pass the wake
-    /// threshold ([`SimConfig::wake_overlap_ratio`]), so the activity window woke the whole
-    /// bed and a scripted push on push_c took minutes; the overlap falls with the square of
-    /// the frequency.
+    /// 360 Hz keeps the resting overlaps under cohesion of 8 grain weights below the wake
+    /// threshold ([`SimConfig::wake_overlap_ratio`]), so the activity window does not wake
+    /// the whole bed; the overlap falls with the square of the frequency.
     pub contact_natural_frequency_hz: f64,
     /// Contact damping ratio.
     pub contact_damping_ratio: f64,

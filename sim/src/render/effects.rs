@@ -1,9 +1,8 @@
 //! The camera's own effects on the 8-bit frame, on the CPU: per-frame exposure and
 //! white-balance gains, the optics' blur and sensor noise, all drawn from `(seed, frame)`.
 //!
-//! Why the CPU: on lavapipe a full-screen GPU pass for them cost 2.7-3.7 ms per frame
-//! whatever it computed; here they take about 2 ms on two cores, and the noise is
-//! bit-identical on every adapter.
+//! Why the CPU: on lavapipe one more full-screen GPU pass costs more than this loop whatever
+//! it computes, and on the CPU the noise is bit-identical on every adapter.
 
 use super::config::CameraEffects;
 use image::RgbImage;
