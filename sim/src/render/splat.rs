@@ -310,7 +310,6 @@ pub(crate) fn splat(
     scratch: &mut SplatScratch,
     region: Option<SplatRegion>,
 ) {
-    let cull_depth_radii = params.cull_depth_radii;
     let (w, h) = (cam.width, cam.height);
     let full = PixelRect::full(w, h);
     let region = match region {
@@ -343,21 +342,35 @@ pub(crate) fn splat(
         out.grain_depth_m[row + region.u0..row + region.u1].fill(EMPTY_DEPTH_M);
         out.grain_attr[row + region.u0..row + region.u1].fill(0);
     }
+    out.drawn = splat_grains(cam, grains, &params, out, scratch, region);
+    reconstruct(
+        cam,
+        &params.surface,
+        background_depth_m,
+        out,
+        merged,
+        &mut scratch.surface,
+    );
+}
+
+/// Steps 1-4 of [`splat`]: the grains that reach `region` into the grains-only buffers.
+/// Returns how many grains were drawn after culling.
+fn splat_grains(
+    cam: &SplatCamera,
+    grains: &GrainsView<'_>,
+    params: &SplatParams,
+    out: &mut GrainLayer,
+    scratch: &mut SplatScratch,
+    region: PixelRect,
+) -> usize {
+    let cull_depth_radii = params.cull_depth_radii;
+    let (w, h) = (cam.width, cam.height);
     let r_phys = grains.radius_m;
     // The drawn radius; culling works with the physical one.
     let r = r_phys * params.radius_scale;
     let n = grains.centers_m.len();
     if n == 0 || r.is_nan() || r <= 0.0 {
-        reconstruct(
-            cam,
-            &params.surface,
-            background_depth_m,
-            out,
-            merged,
-            &mut scratch.surface,
-        );
-        out.drawn = 0;
-        return;
+        return 0;
     }
 
     // 1. Cull: a grid of cells 2r wide holding the highest centre in each; a grain lower than
@@ -429,7 +442,6 @@ pub(crate) fn splat(
     scratch
         .order
         .sort_by(|a, b| cc[*a as usize][2].total_cmp(&cc[*b as usize][2]));
-    out.drawn = drawn;
 
     // 3. Bin the grains' pixel boxes (clipped to the region) into bands of rows.
     let n_bands = h.div_ceil(BAND_ROWS);
@@ -507,14 +519,7 @@ pub(crate) fn splat(
                 }
             }
         });
-    reconstruct(
-        cam,
-        &params.surface,
-        background_depth_m,
-        out,
-        merged,
-        &mut scratch.surface,
-    );
+    drawn
 }
 
 /// The surface of `rect` from the grains-only buffers, written into the layer.
