@@ -8,8 +8,7 @@
 use sandservo_scenes::{InitialSand, MaterialSpec, RegionM, ScriptedAction};
 use sandservo_sim::script::{ScriptParams, run_action};
 use sandservo_sim::{
-    SandMaterial, SandWorld, SandboxView, SimConfig, SimError, ToolCommand, ToolLimits, ToolShape,
-    init,
+    SandMaterial, SandWorld, SandboxView, SimConfig, SimError, ToolCommand, ToolShape, init,
 };
 
 fn small_world() -> SandWorld {
@@ -22,21 +21,19 @@ fn small_world() -> SandWorld {
         height_m: 0.015,
     };
     let centers = init::grain_centers(&initial, material.grain_radius_m, [0.14, 0.1], 3);
-    let mut w = SandWorld::from_parts(
+    let mut w = SandWorld::builder(
         material,
-        SimConfig::default(),
         SandboxView {
             inner_size_m: [0.14, 0.1],
             wall_height_m: 0.05,
             wall_thickness_m: 0.01,
         },
-        std::f64::consts::PI,
         &centers,
-        3,
-        ToolShape::default(),
-        ToolLimits::default(),
-        [0.04, 0.0, 0.06],
     )
+    .base_yaw_rad(std::f64::consts::PI)
+    .seed(3)
+    .tool_start_m([0.04, 0.0, 0.06])
+    .build()
     .expect("valid world");
     w.settle(0.3, 1.0).expect("settles");
     w
@@ -118,21 +115,17 @@ fn bad_configurations_are_errors() {
     assert!(err.to_string().contains("grain_radius_m"), "{err}");
 
     let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
-    let err = SandWorld::from_parts(
+    let err = SandWorld::builder(
         material,
-        SimConfig::default(),
         SandboxView {
             inner_size_m: [0.05, 0.05],
             wall_height_m: 0.05,
             wall_thickness_m: 0.01,
         },
-        0.0,
         &[[0.1, 0.0, 0.01]],
-        0,
-        ToolShape::default(),
-        ToolLimits::default(),
-        [0.0, 0.0, 0.05],
     )
+    .tool_start_m([0.0, 0.0, 0.05])
+    .build()
     .expect_err("bed larger than the box");
     assert!(err.to_string().contains("does not fit"), "{err}");
 

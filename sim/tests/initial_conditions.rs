@@ -4,7 +4,7 @@
 //! has the intended shape, and loses no grain.
 
 use sandservo_scenes::{InitialSand, MaterialSpec, Pile, RegionM};
-use sandservo_sim::{SandMaterial, SandWorld, SandboxView, SimConfig, ToolLimits, ToolShape, init};
+use sandservo_sim::{SandMaterial, SandWorld, SandboxView, init};
 
 const BOX: [f64; 2] = [0.16, 0.12];
 
@@ -12,21 +12,19 @@ fn settled(initial: &InitialSand, seed: u64) -> SandWorld {
     let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
     let centers = init::grain_centers(initial, material.grain_radius_m, BOX, seed);
     assert!(!centers.is_empty(), "{initial:?} makes grains");
-    let mut w = SandWorld::from_parts(
+    let mut w = SandWorld::builder(
         material,
-        SimConfig::default(),
         SandboxView {
             inner_size_m: [BOX[0] as f32, BOX[1] as f32],
             wall_height_m: 0.06,
             wall_thickness_m: 0.01,
         },
-        std::f64::consts::PI,
         &centers,
-        seed,
-        ToolShape::default(),
-        ToolLimits::default(),
-        [0.07, 0.05, 0.08],
     )
+    .base_yaw_rad(std::f64::consts::PI)
+    .seed(seed)
+    .tool_start_m([0.07, 0.05, 0.08])
+    .build()
     .expect("valid world");
     w.settle(0.4, 1.5).expect("settles");
     assert_eq!(w.grains_accounting().lost, 0);

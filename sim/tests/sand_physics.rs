@@ -6,7 +6,7 @@
 use sandservo_scenes::{InitialSand, MaterialSpec, Pile, RegionM, ScriptedAction};
 use sandservo_sim::script::{ScriptParams, move_to, run_action};
 use sandservo_sim::{
-    SandMaterial, SandWorld, SandboxView, SimConfig, ToolCommand, ToolLimits, ToolShape, init,
+    SandMaterial, SandWorld, SandboxView, SimConfig, ToolCommand, ToolShape, init,
 };
 
 const BOX: [f64; 2] = [0.16, 0.16];
@@ -57,18 +57,13 @@ fn world_seeded(
         wall_height_m: 0.06,
         wall_thickness_m: 0.01,
     };
-    let mut w = SandWorld::from_parts(
-        material,
-        config,
-        sandbox,
-        std::f64::consts::PI,
-        &centers,
-        11,
-        ToolShape::default(),
-        ToolLimits::default(),
-        [0.05, 0.0, 0.07],
-    )
-    .expect("valid world");
+    let mut w = SandWorld::builder(material, sandbox, &centers)
+        .config(config)
+        .base_yaw_rad(std::f64::consts::PI)
+        .seed(11)
+        .tool_start_m([0.05, 0.0, 0.07])
+        .build()
+        .expect("valid world");
     w.settle(0.5, 1.5).expect("settles");
     w
 }
