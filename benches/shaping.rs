@@ -1,12 +1,16 @@
-//! Wall time per iteration of the closed loop (issue 6; target <= 3 s on one core): observe
-//! (settle, wait for a frame, features and `e_k`), decide (selection and policy), execute
-//! (IBVS over the legs), on the full-size pushing scene `push_c` (~10.5k grains), with its
-//! split between physics, rendering and vision.
+//! Wall time per iteration of the closed loop (target <= 2.5 s on one core on `push_c`):
+//! observe (settle, wait for a frame, features and `e_k`), decide (selection and policy),
+//! execute (IBVS over the legs), on full-size pushing scenes, with its split between physics,
+//! rendering and vision, the grain count and the peak memory.
 //!
-//! The scene is prepared once (settling and the scripted desired state, not timed), then the
+//! Each scene is prepared once (settling and the scripted desired state, not timed), then the
 //! maximum push strategy runs `ITERATIONS` actions under the budget rule (a fixed number of
 //! iterations, whatever `e_k` does), recording nothing to disk. Prints the median of each
 //! part over the iterations, then each iteration and each leg type.
+//!
+//! Scenes: `SANDSERVO_BENCH_SCENES` (comma-separated built-in names or TOML files; default
+//! `push_c`). Peak memory is the process's peak resident set (`VmHWM`), reset before each
+//! scene (Linux `clear_refs`), so it covers that scene's preparation and loop.
 //!
 //! Run: `cargo bench --bench shaping`; on one core: `taskset -c 0 cargo bench --bench shaping`
 //! (rayon then runs one thread; lavapipe's threads share the core).
@@ -24,15 +28,35 @@ use std::time::Instant;
 /// Actions timed.
 const ITERATIONS: u32 = 6;
 
+/// Scenes to bench, comma-separated.
+const ENV_SCENES: &str = "SANDSERVO_BENCH_SCENES";
+
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("shaping bench: {e}");
+    let names = std::env::var(ENV_SCENES).unwrap_or_else(|_| "push_c".into());
+    for name in names.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        if let Err(e) = run(name) {
+            eprintln!("shaping bench: {name}: {e}");
+        }
     }
 }
 
-fn run() -> Result<(), Box<dyn std::error::Error>> {
+/// The process's peak resident set so far, MiB (`None` off Linux).
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Resets the peak resident set to the current one (Linux; ignored elsewhere).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+fn run(name: &str) -> Result<(), Box<dyn std::error::Error>> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let scene = Scene::builtin("push_c")?;
+    let scene = Scene::load(name)?;
+    reset_peak_rss();
     let t = Instant::now();
     let prepared = match scenario::prepare(&scene, SimConfig::default(), RenderConfig::default()) {
         Ok(p) => p,
@@ -60,8 +84,9 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         .wall_split()
         .ok_or("no iteration executed an action")?;
     println!(
-        "shaping bench: push_c, {grains} grains, {threads} core(s) available, adapter {adapter}; \
-         setup {setup_s:.1} s (not timed below)"
+        "shaping bench: {}, {grains} grains, {threads} core(s) available, adapter {adapter}; \
+         setup {setup_s:.1} s (not timed below)",
+        scene.name
     );
     println!("per iteration, median of {}: {split}", split.iterations);
     let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} s"));
@@ -120,5 +145,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     }
     let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
     println!("e_k: {}", errors.join(" "));
+    let peak = peak_rss_mib().map_or("-".into(), |m| format!("{m:.0} MiB"));
+    println!("peak memory (set-up and loop): {peak}");
     Ok(())
 }

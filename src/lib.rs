@@ -5,9 +5,11 @@
 //! - [`sim`]: the kinetic-sand simulator and the top-down camera.
 //! - [`controller`]: the paper's controller.
 //! - [`realism`]: how close the simulated camera is to the real one.
+//! - [`truth`]: ground truth measured beside a closed-loop run.
 
 pub use sandservo_controller as controller;
 pub use sandservo_scenes as scenes;
 pub use sandservo_sim as sim;
 
 pub mod realism;
+pub mod truth;

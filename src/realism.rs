@@ -6,8 +6,10 @@
 //! two frames of the same state (sensor noise only: the floor under `e_k`), between the
 //! initial and the desired state (what the loop has to close), and between the desired
 //! state built from two seeds (the same shape, another packing: how much of `e_k` is
-//! packing texture rather than shape). The real pairs in `shared/real/images` give the
-//! scale these must live on.
+//! packing texture rather than shape), and between the desired state and the same script
+//! replayed on the same packing with every action shifted by less than a pixel (the same
+//! shape, other grain motions: the lowest error a loop that shapes perfectly could reach).
+//! The real pairs in `shared/real/images` give the scale these must live on.
 
 use std::path::Path;
 
@@ -15,9 +17,10 @@ use anyhow::{Context, Result, bail};
 use image::RgbImage;
 use sandservo_controller::metrics::{LookStatistics, image_error_rgb, look_statistics};
 use sandservo_controller::params::ErrorParams;
-use sandservo_scenes::Scene;
+use sandservo_scenes::{Scene, ScriptedAction, Target};
+use sandservo_sim::SimConfig;
 use sandservo_sim::render::{CameraEffects, RenderConfig};
-use sandservo_sim::{SimConfig, scenario};
+use sandservo_sim::scenario::{self, TRUTH_MIN_HEIGHT_M};
 
 /// Rendered images of one scene, as the camera sees them (tool at home, real sensor).
 #[derive(Debug, Clone)]
@@ -36,6 +39,44 @@ pub struct SceneRenders {
     pub desired_other_seed: RgbImage,
     /// The other seed.
     pub other_seed: u64,
+    /// The desired state made again on the same packing by the script shifted by
+    /// [`REPLAY_SHIFT_M`] (`None` when the target is an image, not a script).
+    pub desired_replayed: Option<RgbImage>,
+    /// Ground-truth sand-mask IoU between the desired state and its replay.
+    pub desired_replayed_iou: Option<f64>,
+}
+
+/// How far the replay shifts every scripted action along `+y`, metres: half a pixel at the sand
+/// top on the full-size scenes (0.61 mm/px), far below anything the camera or the controller
+/// can place, so the replay makes the same shape by other grain motions.
+pub const REPLAY_SHIFT_M: f64 = 0.0003;
+
+/// `scene` with every scripted action of its target moved by `dy_m` along `y`.
+fn shifted(scene: &Scene, dy_m: f64) -> Option<Scene> {
+    let Target::Scripted { actions } = &scene.target else {
+        return None;
+    };
+    let actions = actions
+        .iter()
+        .map(|a| match *a {
+            ScriptedAction::Push {
+                from_m,
+                to_m,
+                yaw_rad,
+            } => ScriptedAction::Push {
+                from_m: [from_m[0], from_m[1] + dy_m],
+                to_m: [to_m[0], to_m[1] + dy_m],
+                yaw_rad,
+            },
+            ScriptedAction::Tap { at_m, bottom_z_m } => ScriptedAction::Tap {
+                at_m: [at_m[0], at_m[1] + dy_m],
+                bottom_z_m,
+            },
+        })
+        .collect();
+    let mut out = scene.clone();
+    out.target = Target::Scripted { actions };
+    Some(out)
 }
 
 /// The image errors of [`SceneRenders`] (`e = 1 - NMI`, the controller's default error).
@@ -47,21 +88,16 @@ pub struct ErrorScale {
     pub initial_vs_desired: f64,
     /// The desired state from two seeds.
     pub desired_two_seeds: f64,
+    /// The desired state against its replay ([`SceneRenders::desired_replayed`]).
+    pub desired_replayed: Option<f64>,
 }
 
 /// Renders `scene` with the real camera: its initial state twice and its desired state, with
-/// the sand built from `seed`, and the desired state again from `other_seed`.
+/// the sand built from `seed`, the desired state again from `other_seed`, and (scripted
+/// targets) the desired state replayed on the `seed` packing with the script shifted by
+/// [`REPLAY_SHIFT_M`].
 pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRenders> {
-    let prepare = |seed: u64| -> Result<scenario::Scenario> {
-        let mut scene = scene.clone();
-        scene.seed = seed;
-        let render = RenderConfig {
-            effects: CameraEffects::realsense(seed),
-            ..RenderConfig::default()
-        };
-        scenario::prepare(&scene, SimConfig::default(), render)
-            .with_context(|| format!("preparing scene `{}` with seed {seed}", scene.name))
-    };
+    let prepare = |seed: u64| prepare_scene(scene, seed);
     let mut first = prepare(seed)?;
     let view = first.world.view();
     let initial = first.renderer.render_colour(&view)?;
@@ -69,6 +105,17 @@ pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRe
     let desired = first.desired.clone();
     drop(view);
     let second = prepare(other_seed)?;
+    let (desired_replayed, desired_replayed_iou) = match shifted(scene, REPLAY_SHIFT_M) {
+        Some(replay_scene) => {
+            let replay = prepare_scene(&replay_scene, seed)?;
+            let iou = match (&first.desired_heightmap, &replay.desired_heightmap) {
+                (Some(a), Some(b)) => a.occupancy_iou(b, TRUTH_MIN_HEIGHT_M),
+                _ => None,
+            };
+            (Some(replay.desired), iou)
+        }
+        None => (None, None),
+    };
     Ok(SceneRenders {
         scene: scene.name.clone(),
         seed,
@@ -77,7 +124,21 @@ pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRe
         desired,
         desired_other_seed: second.desired,
         other_seed,
+        desired_replayed,
+        desired_replayed_iou,
     })
+}
+
+/// `scene` prepared from `seed` (packing and camera noise) with the real camera.
+fn prepare_scene(scene: &Scene, seed: u64) -> Result<scenario::Scenario> {
+    let mut scene = scene.clone();
+    scene.seed = seed;
+    let render = RenderConfig {
+        effects: CameraEffects::realsense(seed),
+        ..RenderConfig::default()
+    };
+    scenario::prepare(&scene, SimConfig::default(), render)
+        .with_context(|| format!("preparing scene `{}` with seed {seed}", scene.name))
 }
 
 impl SceneRenders {
@@ -88,6 +149,11 @@ impl SceneRenders {
             noise_only: image_error_rgb(&self.initial_again, &self.initial, &p)?,
             initial_vs_desired: image_error_rgb(&self.initial, &self.desired, &p)?,
             desired_two_seeds: image_error_rgb(&self.desired_other_seed, &self.desired, &p)?,
+            desired_replayed: self
+                .desired_replayed
+                .as_ref()
+                .map(|r| image_error_rgb(r, &self.desired, &p))
+                .transpose()?,
         })
     }
 }
@@ -255,4 +321,60 @@ pub fn side_by_side(left: &RgbImage, right: &RgbImage) -> Result<RgbImage> {
     image::imageops::replace(&mut out, left, 0, 0);
     image::imageops::replace(&mut out, right, i64::from(left.width() + gap), 0);
     Ok(out)
+}
+
+/// One step of [`replay_path`]: the state after the first `actions` scripted actions.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ReplayStep {
+    /// Scripted actions applied so far (0: the initial state).
+    pub actions: usize,
+    /// `e` of the state's image against `I*`.
+    pub error: f64,
+    /// Ground-truth sand-mask IoU with the desired state.
+    pub iou: f64,
+}
+
+/// The path of an ideal shaper: the scene's own script, shifted by [`REPLAY_SHIFT_M`], replayed
+/// action by action on the `seed` packing, photographed (real camera, tool at home) and
+/// compared with `I*` after each action. It gives `e` as a function of how near the shape is
+/// when the sand is moved the way `I*`'s sand was; a loop's `(IoU_k, e_k)` can be read
+/// against it. Errors for an image target.
+pub fn replay_path(scene: &Scene, seed: u64) -> Result<Vec<ReplayStep>> {
+    let Some(replay) = shifted(scene, REPLAY_SHIFT_M) else {
+        bail!(
+            "scene `{}`: the target is an image, not a script to replay",
+            scene.name
+        );
+    };
+    let Target::Scripted { actions } = &replay.target else {
+        bail!("scene `{}`: no script", scene.name);
+    };
+    let mut prepared = prepare_scene(scene, seed)?;
+    let desired_truth = prepared
+        .desired_heightmap
+        .clone()
+        .context("a scripted target has a ground-truth desired state")?;
+    let params = sandservo_sim::script::ScriptParams::from_robot(&scene.robot);
+    let home = sandservo_sim::world::home_position_m(scene)?;
+    let p = ErrorParams::default();
+    let mut steps = Vec::with_capacity(actions.len() + 1);
+    for k in 0..=actions.len() {
+        if k > 0 {
+            sandservo_sim::script::run_action(&mut prepared.world, &actions[k - 1], &params)
+                .with_context(|| format!("scripted action {k}"))?;
+        }
+        prepared.world.place_tool(home, 0.0)?;
+        let img = prepared.renderer.render_colour(&prepared.world.view())?;
+        let iou = prepared
+            .world
+            .heightmap(scenario::TRUTH_CELL_M)
+            .occupancy_iou(&desired_truth, TRUTH_MIN_HEIGHT_M)
+            .unwrap_or(0.0);
+        steps.push(ReplayStep {
+            actions: k,
+            error: image_error_rgb(&img, &prepared.desired, &p)?,
+            iou,
+        });
+    }
+    Ok(steps)
 }

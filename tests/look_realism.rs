@@ -95,5 +95,16 @@ fn rendered_full_size_scenes_look_like_the_real_images() {
             "{test}: {}: {e:?}",
             scene.name
         );
+        // The same script replayed a fraction of a pixel away makes the same shape: nearer
+        // I* than another packing is, and above the noise floor (other grains moved).
+        if let Some(replayed) = e.desired_replayed {
+            assert!(
+                e.noise_only < replayed && replayed < e.desired_two_seeds,
+                "{test}: {}: replay {replayed:.3} outside (noise {:.3}, two seeds {:.3})",
+                scene.name,
+                e.noise_only,
+                e.desired_two_seeds
+            );
+        }
     }
 }

@@ -5,7 +5,6 @@
 
 use sandservo::controller::Params;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
-use sandservo::controller::plant::{CameraFrame, Plant, PlantError, VelocityCommand};
 use sandservo::controller::policy::Action;
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
 use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
@@ -13,6 +12,7 @@ use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig};
 use sandservo::sim::scenario::{self, Scenario, TRUTH_CELL_M};
 use sandservo::sim::{SimConfig, ToolShape};
+use sandservo::truth::TruthProbe;
 
 /// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
 /// require one.
@@ -47,51 +47,6 @@ fn run(
     Some((summary, plant, initial))
 }
 
-/// A plant that measures, at every observation (after settling), the ground-truth sand-mask IoU
-/// with the desired state; the controller sees the wrapped plant unchanged.
-struct TruthProbe {
-    plant: SimPlant,
-    desired: sandservo::sim::Heightmap,
-    iou: Vec<f64>,
-}
-
-impl Plant for TruthProbe {
-    fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
-        self.plant.latest_frame()
-    }
-    fn tool_height_m(&mut self) -> Result<f64, PlantError> {
-        self.plant.tool_height_m()
-    }
-    fn tool_yaw_rad(&mut self) -> Result<f64, PlantError> {
-        self.plant.tool_yaw_rad()
-    }
-    fn send_velocity(&mut self, command: VelocityCommand) -> Result<(), PlantError> {
-        self.plant.send_velocity(command)
-    }
-    fn stop(&mut self) -> Result<(), PlantError> {
-        self.plant.stop()
-    }
-    fn go_home(&mut self) -> Result<(), PlantError> {
-        self.plant.go_home()
-    }
-    fn wait_control_period(&mut self) -> Result<(), PlantError> {
-        self.plant.wait_control_period()
-    }
-    fn settle(&mut self) -> Result<(), PlantError> {
-        self.plant.settle()?;
-        let now = self.plant.world().heightmap(TRUTH_CELL_M);
-        self.iou
-            .push(now.occupancy_iou(&self.desired, 0.003).unwrap_or(0.0));
-        Ok(())
-    }
-    fn now_s(&self) -> f64 {
-        self.plant.now_s()
-    }
-    fn wall_times(&self) -> Option<sandservo::controller::plant::PlantWallTimes> {
-        self.plant.wall_times()
-    }
-}
-
 #[test]
 fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     let scene = Scene::builtin("push_small").expect("built in");
@@ -110,11 +65,7 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         .expect("scripted target has ground truth");
     let (plant, desired) =
         SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
-    let mut probe = TruthProbe {
-        plant,
-        desired: desired_truth,
-        iou: Vec::new(),
-    };
+    let mut probe = TruthProbe::new(plant, Some(desired_truth));
     let mut shaper = Shaper::from_scene(&scene, Params::default(), &options).expect("controller");
     let summary = shaper
         .run(&mut probe, &desired, &mut MemoryRecorder::default())
@@ -122,7 +73,8 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     let e = &summary.errors;
     eprintln!(
         "e_k = {e:?}, IoU_k = {:?}, {:?}",
-        probe.iou, summary.termination
+        probe.iou_per_observation(),
+        summary.termination
     );
     assert_ne!(
         summary.termination.rule,
@@ -132,7 +84,7 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     );
     assert!(e.len() >= 3, "at least two pushes ran: {e:?}");
     assert_eq!(
-        probe.iou.len(),
+        probe.iou_per_observation().len(),
         e.len(),
         "one ground-truth measurement per observation"
     );
@@ -144,11 +96,11 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         .expect("errors");
     assert!(e_best < e[0], "e_k decreases: {e:?}");
     assert!(
-        probe.iou[best] > probe.iou[0],
+        probe.iou_per_observation()[best] > probe.iou_per_observation()[0],
         "where e_k is lowest the outline is nearer the desired one: IoU {:?}",
-        probe.iou
+        probe.iou_per_observation()
     );
-    assert_eq!(probe.plant.world().grains_accounting().lost, 0);
+    assert_eq!(probe.plant().world().grains_accounting().lost, 0);
     // The simulated plant reports where each iteration's wall time went.
     let split = summary.wall_split().expect("iterations with actions");
     let (physics, render) = (

@@ -15,6 +15,10 @@ use sandservo_scenes::{Scene, Target};
 /// Cell size of the ground-truth heightmaps kept for metrics, metres.
 pub const TRUTH_CELL_M: f64 = 0.002;
 
+/// Sand thinner than this does not count as sand in ground-truth occupancy (IoU), metres: a
+/// grain diameter, so that a lone grain rolling on the floor is floor, as on the camera.
+pub const TRUTH_MIN_HEIGHT_M: f64 = 0.003;
+
 /// The frame index (the camera effects' draw) of the desired image: no run reaches it.
 pub const DESIRED_FRAME_INDEX: u64 = u64::MAX / 2;
 

@@ -1,7 +1,7 @@
 //! `sandservo realism`: how close the simulated camera is to the real one, in numbers and in
 //! one picture.
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use sandservo::controller::metrics::{AUTOCORRELATION_LAGS_PX, LookStatistics};
 use sandservo::realism::{self, LookContract};
 use sandservo::scenes::{Scene, real_data};
@@ -18,8 +18,14 @@ $SANDSERVO_REAL_DATA/images:
   std and median; contour roughness (perimeter / perimeter after a sigma-15 px blur); floor
   noise (Gaussian-equivalent, grey DN); '!' marks a rendered value outside the real range;
 - the image error e = 1 - NMI between: two frames of the same state (noise only), the initial
-  and the desired state, the desired state from two seeds; and between every pair of real
-  images.
+  and the desired state, the desired state from two seeds, the desired state and its replay
+  (the same script on the same packing with every action shifted 0.3 mm: the same shape made
+  by other grain motions, the lowest e a loop that shapes perfectly could reach); and between
+  every pair of real images.
+
+--replay-path also replays each scene's script action by action on the first seed's packing
+(shifted 0.3 mm) and prints e and the ground-truth IoU with the desired state after each
+action: the path of an ideal shaper, against which a loop's (IoU_k, e_k) can be read.
 
 --figure writes the real image (--figure-real, default ref.png) beside the first scene's
 desired image, both as the controller sees them. It contains the real image: keep it out of
@@ -33,7 +39,7 @@ pub struct Args {
     #[arg(long, value_delimiter = ',', default_value = "push_c")]
     pub scenes: Vec<String>,
     /// The two seeds (sand packing and camera noise), comma-separated.
-    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [1u64, 2])]
+    #[arg(long, value_delimiter = ',', default_values_t = [1u64, 2])]
     pub seeds: Vec<u64>,
     /// Write the side-by-side picture (real | rendered) to this PNG.
     #[arg(long, value_name = "FILE.png")]
@@ -48,6 +54,10 @@ pub struct Args {
     /// Also write every figure as JSON to this file.
     #[arg(long, value_name = "FILE.json")]
     pub json: Option<PathBuf>,
+    /// Also replay each scene's script action by action (the ideal shaper's path) and print
+    /// e and the ground-truth IoU after each action.
+    #[arg(long)]
+    pub replay_path: bool,
 }
 
 fn row(name: &str, s: &LookStatistics, flags: &[String]) -> String {
@@ -66,6 +76,12 @@ fn row(name: &str, s: &LookStatistics, flags: &[String]) -> String {
 
 /// Runs the comparison.
 pub fn run(args: &Args) -> Result<()> {
+    let [seed, other_seed] = args.seeds[..] else {
+        bail!(
+            "--seeds takes exactly two seeds, comma-separated (e.g. 1,2); got {:?}",
+            args.seeds
+        );
+    };
     let contract = LookContract::default();
     let real_dir = real_data::dir().with_context(|| {
         format!(
@@ -88,7 +104,6 @@ pub fn run(args: &Args) -> Result<()> {
     }
     json.insert("real_look".into(), real_json.into());
 
-    let (seed, other_seed) = (args.seeds[0], args.seeds[1]);
     let mut renders = Vec::new();
     let mut scene_json = serde_json::Map::new();
     for name in &args.scenes {
@@ -123,16 +138,42 @@ pub fn run(args: &Args) -> Result<()> {
 
     println!();
     println!(
-        "| scene | e, same state, two frames (noise only) | e, initial vs desired | e, desired from seeds {seed} and {other_seed} |"
+        "| scene | e, same state, two frames (noise only) | e, initial vs desired | e, desired from seeds {seed} and {other_seed} | e, desired vs its replay (script shifted {:.1} mm) | IoU, desired vs replay |",
+        realism::REPLAY_SHIFT_M * 1e3
     );
-    println!("|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     for r in &renders {
         let e = r.error_scale()?;
+        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"));
         println!(
-            "| {} | {:.3} | {:.3} | {:.3} |",
-            r.scene, e.noise_only, e.initial_vs_desired, e.desired_two_seeds
+            "| {} | {:.3} | {:.3} | {:.3} | {} | {} |",
+            r.scene,
+            e.noise_only,
+            e.initial_vs_desired,
+            e.desired_two_seeds,
+            opt(e.desired_replayed),
+            opt(r.desired_replayed_iou)
         );
     }
+    if args.replay_path {
+        let mut paths = serde_json::Map::new();
+        for name in &args.scenes {
+            let scene = Scene::load(name).with_context(|| format!("scene `{name}`"))?;
+            eprintln!("realism: replaying {} action by action ...", scene.name);
+            let steps = realism::replay_path(&scene, seed)?;
+            println!();
+            println!(
+                "{}: the script replayed action by action (seed {seed}): actions, e, IoU",
+                scene.name
+            );
+            for s in &steps {
+                println!("| {} | {:.3} | {:.3} |", s.actions, s.error, s.iou);
+            }
+            paths.insert(scene.name.clone(), serde_json::to_value(&steps)?);
+        }
+        json.insert("replay_path".into(), paths.into());
+    }
+
     println!();
     println!("| real pair (current, desired) | e |");
     println!("|---|---|");

@@ -12,7 +12,8 @@ use sandservo::controller::{Params, set_opencv_threads};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
 use sandservo::sim::SimConfig;
 use sandservo::sim::render::{CameraEffects, RenderConfig};
-use sandservo::sim::scenario::{self, TRUTH_CELL_M};
+use sandservo::sim::scenario;
+use sandservo::truth::TruthProbe;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -30,8 +31,8 @@ Output folder (--out, default runs/SCENE-sSEED):
   events.jsonl   one JSON event per line
   desired.png    I*
   iter_XXX.png   I_k for k = 1, 2, ...
-  truth.json     ground truth (metrics only): sand-mask IoU with the desired state before and
-                 after, grains lost, wall time in physics and rendering";
+  truth.json     ground truth (metrics only): sand-mask IoU with the desired state before,
+                 after and at each I_k, grains lost, wall time in physics and rendering";
 
 /// Push strategy (paper Sect. 6.4.3).
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -161,6 +162,8 @@ impl Recorder for Progress {
 struct Truth {
     iou_initial: Option<f64>,
     iou_final: Option<f64>,
+    /// IoU at each observation: entry `k - 1` is the state photographed as `I_k`.
+    iou_per_iteration: Vec<f64>,
     grains: usize,
     grains_lost: usize,
     physics_wall_secs: f64,
@@ -234,18 +237,11 @@ pub fn run(args: &Args) -> Result<()> {
         .with_context(|| format!("preparing scene `{}`", scene.name))?;
     let desired_truth = prepared.desired_heightmap.clone();
     let grains = prepared.world.grain_count();
-    let (mut plant, desired) = SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())
+    let (plant, desired) = SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())
         .context("simulated plant")?;
+    let mut plant = TruthProbe::new(plant, desired_truth);
     let setup_wall_secs = t0.elapsed().as_secs_f64();
-    let iou = |plant: &SimPlant| {
-        desired_truth.as_ref().and_then(|d| {
-            plant
-                .world()
-                .heightmap(TRUTH_CELL_M)
-                .occupancy_iou(d, 0.003)
-        })
-    };
-    let iou_initial = iou(&plant);
+    let iou_initial = plant.iou_now();
 
     let bar = ProgressBar::new(u64::from(shaper.config().termination.max_iterations) + 1);
     bar.set_style(
@@ -262,12 +258,13 @@ pub fn run(args: &Args) -> Result<()> {
         .run(&mut plant, &desired, &mut recorder)
         .context("shaping run")?;
 
-    let times = plant.times();
+    let times = plant.plant().times();
     let truth = Truth {
         iou_initial,
-        iou_final: iou(&plant),
+        iou_final: plant.iou_now(),
+        iou_per_iteration: plant.iou_per_observation().to_vec(),
         grains,
-        grains_lost: plant.world().grains_accounting().lost,
+        grains_lost: plant.plant().world().grains_accounting().lost,
         physics_wall_secs: times.physics.as_secs_f64(),
         render_wall_secs: times.render.as_secs_f64(),
         frames_rendered: times.frames,
@@ -290,6 +287,12 @@ pub fn run(args: &Args) -> Result<()> {
     );
     if let (Some(a), Some(b)) = (truth.iou_initial, truth.iou_final) {
         println!("ground-truth sand-mask IoU with the desired state: {a:.3} -> {b:.3}");
+        let per: Vec<String> = truth
+            .iou_per_iteration
+            .iter()
+            .map(|v| format!("{v:.3}"))
+            .collect();
+        println!("IoU_k: {}", per.join(" "));
     }
     println!(
         "wall {:.1} s (setup {:.1} s, physics {:.1} s, rendering {:.1} s for {} frames), simulated {:.1} s",

@@ -1,0 +1,90 @@
+//! Ground truth measured beside a closed-loop run: a [`Plant`] wrapper around the simulator
+//! that, at every observation (after the sand has settled), records the sand-mask IoU of the
+//! world with the desired state. The controller sees the wrapped plant unchanged; the numbers
+//! are for reports and tests only.
+
+use sandservo_controller::plant::sim::SimPlant;
+use sandservo_controller::plant::{
+    CameraFrame, Plant, PlantError, PlantWallTimes, VelocityCommand,
+};
+use sandservo_sim::Heightmap;
+use sandservo_sim::scenario::{TRUTH_CELL_M, TRUTH_MIN_HEIGHT_M};
+
+/// The simulated plant, measuring the ground truth at each observation.
+#[derive(Debug)]
+pub struct TruthProbe {
+    plant: SimPlant,
+    desired: Option<Heightmap>,
+    iou: Vec<f64>,
+}
+
+impl TruthProbe {
+    /// Wraps `plant`; `desired` is the desired state's ground-truth heightmap (`None` for an
+    /// image target: nothing is measured).
+    pub fn new(plant: SimPlant, desired: Option<Heightmap>) -> Self {
+        TruthProbe {
+            plant,
+            desired,
+            iou: Vec::new(),
+        }
+    }
+
+    /// The IoU of the world now with the desired state (`None` without a desired heightmap,
+    /// or when both masks are empty).
+    pub fn iou_now(&self) -> Option<f64> {
+        let desired = self.desired.as_ref()?;
+        self.plant
+            .world()
+            .heightmap(TRUTH_CELL_M)
+            .occupancy_iou(desired, TRUTH_MIN_HEIGHT_M)
+    }
+
+    /// The IoU at each observation so far, in order: entry `k - 1` belongs to the image `I_k`
+    /// (the loop observes once per iteration). Empty without a desired heightmap.
+    pub fn iou_per_observation(&self) -> &[f64] {
+        &self.iou
+    }
+
+    /// The wrapped plant.
+    pub fn plant(&self) -> &SimPlant {
+        &self.plant
+    }
+}
+
+impl Plant for TruthProbe {
+    fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
+        self.plant.latest_frame()
+    }
+    fn tool_height_m(&mut self) -> Result<f64, PlantError> {
+        self.plant.tool_height_m()
+    }
+    fn tool_yaw_rad(&mut self) -> Result<f64, PlantError> {
+        self.plant.tool_yaw_rad()
+    }
+    fn send_velocity(&mut self, command: VelocityCommand) -> Result<(), PlantError> {
+        self.plant.send_velocity(command)
+    }
+    fn stop(&mut self) -> Result<(), PlantError> {
+        self.plant.stop()
+    }
+    fn go_home(&mut self) -> Result<(), PlantError> {
+        self.plant.go_home()
+    }
+    fn wait_control_period(&mut self) -> Result<(), PlantError> {
+        self.plant.wait_control_period()
+    }
+    fn settle(&mut self) -> Result<(), PlantError> {
+        self.plant.settle()?;
+        if self.desired.is_some() {
+            // Both masks empty never happens on a scene with sand; count it as no overlap.
+            self.iou.push(self.iou_now().unwrap_or(0.0));
+        }
+        Ok(())
+    }
+    fn now_s(&self) -> f64 {
+        self.plant.now_s()
+    }
+    fn wall_times(&self) -> Option<PlantWallTimes> {
+        self.plant.wall_times()
+    }
+}
