@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # The README's first command: set up the machine, build, and run the main job: one full
-# pushing experiment (the paper's C-shape, ~10k grains) whose output folder holds the report.
+# pushing experiment (the paper's C at the paper's scale, ~11.7k grains, 15 pushes) whose
+# output folder holds the report.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source scripts/setup.sh
 cargo build --release --locked --bin sandservo
 bin="$CARGO_TARGET_DIR/release/sandservo"
-out="${1:-runs/push_c}"
-"$bin" run push_c --out "$out"
+out="${1:-runs/push_c_letter}"
+"$bin" run scenes/letters/push_c_letter.toml --out "$out"
 echo
 echo "report: $out/summary.json (e_k, actions, termination), $out/truth.json (ground truth),"
 echo "        $out/iter_XXX.png (I_k), $out/desired.png (I*), $out/events.jsonl"

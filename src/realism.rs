@@ -40,7 +40,8 @@ pub struct SceneRenders {
     /// The other seed.
     pub other_seed: u64,
     /// The desired state made again on the same packing by the script shifted by
-    /// [`REPLAY_SHIFT_M`] (`None` when the target is an image, not a script).
+    /// [`REPLAY_SHIFT_M`], photographed with the other seed's sensor noise (`None` when the
+    /// target is an image, not a script).
     pub desired_replayed: Option<RgbImage>,
     /// Ground-truth sand-mask IoU between the desired state and its replay.
     pub desired_replayed_iou: Option<f64>,
@@ -107,7 +108,9 @@ pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRe
     let second = prepare(other_seed)?;
     let (desired_replayed, desired_replayed_iou) = match shifted(scene, REPLAY_SHIFT_M) {
         Some(replay_scene) => {
-            let replay = prepare_scene(&replay_scene, seed)?;
+            // Its own sensor noise: with the same draw as `I*` the two images would share
+            // their noise and look nearer than any two photographs can be.
+            let replay = prepare_scene_with_noise(&replay_scene, seed, other_seed)?;
             let iou = match (&first.desired_heightmap, &replay.desired_heightmap) {
                 (Some(a), Some(b)) => a.occupancy_iou(b, TRUTH_MIN_HEIGHT_M),
                 _ => None,
@@ -131,10 +134,20 @@ pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRe
 
 /// `scene` prepared from `seed` (packing and camera noise) with the real camera.
 fn prepare_scene(scene: &Scene, seed: u64) -> Result<scenario::Scenario> {
+    prepare_scene_with_noise(scene, seed, seed)
+}
+
+/// `scene` prepared with the sand packed from `seed` and the camera noise drawn from
+/// `noise_seed`.
+fn prepare_scene_with_noise(
+    scene: &Scene,
+    seed: u64,
+    noise_seed: u64,
+) -> Result<scenario::Scenario> {
     let mut scene = scene.clone();
     scene.seed = seed;
     let render = RenderConfig {
-        effects: CameraEffects::realsense(seed),
+        effects: CameraEffects::realsense(noise_seed),
         ..RenderConfig::default()
     };
     scenario::prepare(&scene, SimConfig::default(), render)

@@ -519,3 +519,73 @@ fn a_six_cm_push_leaves_a_clean_notch_with_walls_at_its_sides() {
         ahead * 1e3
     );
 }
+
+/// A 6 cm push along `-x` at `y`, as in the six-cm test: descend at `x = 0.03`, push the
+/// tool's front face 6 cm past the contour, lift, settle.
+fn push_six_cm_at(w: &mut SandWorld, y: f64) {
+    let half = ToolShape::default().tip_half_extents_m;
+    let end_x = -0.06 + half[0];
+    move_to(w, [0.03, y, 0.07], 0.05, 0.05, 10.0).expect("travel");
+    move_to(w, [0.03, y, 0.002], 0.05, 0.05, 10.0).expect("descend");
+    move_to(w, [end_x, y, 0.002], 0.05, 0.05, 30.0).expect("push");
+    move_to(w, [end_x, y, 0.07], 0.05, 0.05, 10.0).expect("lift");
+    w.settle_local(2.0);
+}
+
+/// Covered fraction of each 2 mm strip along `y` in `y_m` (cells over `x_m`), as text.
+fn strip_profile(w: &SandWorld, x_m: [f64; 2], y_m: [f64; 2], min_height_m: f64) -> String {
+    let mut s = String::new();
+    let mut y = y_m[0];
+    while y < y_m[1] - 1e-9 {
+        let f = covered_fraction(w, x_m, [y, y + 0.002], min_height_m);
+        s.push_str(&format!("{:.0}:{:.0} ", (y + 0.001) * 1e3, 100.0 * f));
+        y += 0.002;
+    }
+    s
+}
+
+/// Issue 11's target, not met by the model (README "Pushes"): the second push's strip gives
+/// way sideways into the first channel (19.5 % of the union covered, mean of three packings;
+/// only a Bond number of about 16 with stiffer contacts gets under 10 %, at the price of grains
+/// flung out during settling). Run with `cargo test --release -- --ignored`.
+#[test]
+#[ignore = "issue 11 target not met: two adjacent pushes leave ~19.5 % covered (target 10 %)"]
+fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
+    // Two 6 cm pushes whose footprints abut at y = 0 (the tool is 20 mm wide): the union of
+    // the footprints is at most 10 % covered over three packings (no ridge between them).
+    let half = ToolShape::default().tip_half_extents_m;
+    let depth = 0.06;
+    let x = [-depth + 0.002, -0.002];
+    let union_y = [-2.0 * half[1] + 0.001, 2.0 * half[1] - 0.001];
+    let seeds = [11u64, 12, 13];
+    let mut mean = 0.0;
+    for &seed in &seeds {
+        let mut w = long_bed_world(seed);
+        push_six_cm_at(&mut w, -half[1]);
+        let first = covered_fraction(&w, x, [-2.0 * half[1] + 0.001, -0.001], 0.003);
+        push_six_cm_at(&mut w, half[1]);
+        let f1 = covered_fraction(&w, x, [-2.0 * half[1] + 0.001, -0.001], 0.003);
+        let f2 = covered_fraction(&w, x, [0.001, 2.0 * half[1] - 0.001], 0.003);
+        let f = covered_fraction(&w, x, union_y, 0.003);
+        eprintln!(
+            "two pushes, packing {seed}: union {:.1} % covered (channel 1 {:.1} % after its \
+             push, {:.1} % after the second; channel 2 {:.1} %)",
+            100.0 * f,
+            100.0 * first,
+            100.0 * f1,
+            100.0 * f2
+        );
+        eprintln!(
+            "  strips y mm:% {}",
+            strip_profile(&w, x, [-0.024, 0.024], 0.003)
+        );
+        mean += f / seeds.len() as f64;
+        assert_no_grain_lost(&w);
+    }
+    eprintln!(
+        "two pushes, mean of {} packings: union {:.1} % covered (target <= 10 %)",
+        seeds.len(),
+        100.0 * mean
+    );
+    assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
+}
