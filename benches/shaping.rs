@@ -19,9 +19,9 @@ use sandservo::controller::Params;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::shaping::{NullRecorder, RunOptions, Shaper};
 use sandservo::scenes::{PushStrategy, Scene, TerminationRule};
-use sandservo::sim::SimConfig;
-use sandservo::sim::render::RenderConfig;
+use sandservo::sim::render::{RenderConfig, RenderError};
 use sandservo::sim::scenario;
+use sandservo::sim::{SimConfig, SimError};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -33,10 +33,16 @@ const ENV_SCENES: &str = "SANDSERVO_BENCH_SCENES";
 
 fn main() {
     let names = std::env::var(ENV_SCENES).unwrap_or_else(|_| "push_c".into());
+    let mut failed = false;
     for name in names.split(',').map(str::trim).filter(|n| !n.is_empty()) {
         if let Err(e) = run(name) {
             eprintln!("shaping bench: {name}: {e}");
+            failed = true;
         }
+    }
+    // A bench that fails says so in its exit status.
+    if failed {
+        std::process::exit(1);
     }
 }
 
@@ -60,10 +66,12 @@ fn run(name: &str) -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     let prepared = match scenario::prepare(&scene, SimConfig::default(), RenderConfig::default()) {
         Ok(p) => p,
-        Err(e) => {
+        // Without a wgpu adapter there is nothing to time: say so and skip.
+        Err(e @ SimError::Render(RenderError::NoAdapter { .. })) => {
             eprintln!("shaping bench: skipped: {e}");
             return Ok(());
         }
+        Err(e) => return Err(e.into()),
     };
     let grains = prepared.world.grain_count();
     let adapter = prepared.renderer.adapter().to_string();

@@ -9,9 +9,9 @@ use sandservo::controller::policy::Action;
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
 use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
 use sandservo::sim::camera::Camera;
-use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig};
+use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
 use sandservo::sim::scenario::{self, Scenario, TRUTH_CELL_M};
-use sandservo::sim::{SimConfig, ToolShape};
+use sandservo::sim::{SimConfig, SimError, ToolShape};
 use sandservo::truth::TruthProbe;
 
 /// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
@@ -19,13 +19,15 @@ use sandservo::truth::TruthProbe;
 fn prepare(scene: &Scene) -> Option<Scenario> {
     match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
         Ok(s) => Some(s),
-        Err(e) => {
-            if std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") {
-                panic!("scenario {}: {e}", scene.name);
-            }
+        // Skip only for the documented reason (no wgpu adapter, and CI does not require one);
+        // any other failure is a bug in the scene or the physics.
+        Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
+            if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
+        {
             eprintln!("skipped: {e}");
             None
         }
+        Err(e) => panic!("scenario {}: {e}", scene.name),
     }
 }
 

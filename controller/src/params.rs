@@ -48,11 +48,28 @@ impl Params {
         };
         self.segmentation.sand.validate("segmentation.sand")?;
         self.segmentation.tool.validate("segmentation.tool")?;
-        if self.contour.samples < 2 {
+        if !(2..=MAX_CONTOUR_SAMPLES).contains(&self.contour.samples) {
             return bad(
                 "contour.samples",
-                format!("need at least 2, got {}", self.contour.samples),
+                format!(
+                    "need 2..={MAX_CONTOUR_SAMPLES}, got {}",
+                    self.contour.samples
+                ),
             );
+        }
+        for (name, side) in [
+            (
+                "segmentation.sand_kernel_px",
+                self.segmentation.sand_kernel_px,
+            ),
+            (
+                "segmentation.tool_kernel_px",
+                self.segmentation.tool_kernel_px,
+            ),
+        ] {
+            if side > MAX_KERNEL_PX {
+                return bad(name, format!("need 0..={MAX_KERNEL_PX} px, got {side}"));
+            }
         }
         if self.tap.footprint_width_px == 0 || self.tap.footprint_height_px == 0 {
             return bad(
@@ -60,6 +77,25 @@ impl Params {
                 "the tool footprint must be at least 1 x 1 px".into(),
             );
         }
+        if self.tap.footprint_width_px > MAX_FOOTPRINT_PX
+            || self.tap.footprint_height_px > MAX_FOOTPRINT_PX
+        {
+            return bad(
+                "tap.footprint_*_px",
+                format!("each side must be at most {MAX_FOOTPRINT_PX} px"),
+            );
+        }
+        check_positive("tap.tie_tolerance", self.tap.tie_tolerance, true)?;
+        check_positive(
+            "push.tool_motion_threshold_px",
+            self.push.tool_motion_threshold_px,
+            true,
+        )?;
+        check_positive(
+            "push.contour_change_threshold_px",
+            self.push.contour_change_threshold_px,
+            true,
+        )?;
         if !(2..=256).contains(&self.error.bins) {
             return bad(
                 "error.bins",
@@ -83,6 +119,17 @@ impl Params {
         Ok(())
     }
 }
+
+/// Most contour samples `N` (the paper's 10; a contour of a 640 x 480 image has at most a few
+/// thousand pixels, so more samples only repeat points and cost memory).
+pub const MAX_CONTOUR_SAMPLES: usize = 4096;
+
+/// Largest morphology kernel side, px (the defaults are 3-5 px; a kernel the size of the image
+/// erases everything and costs seconds per frame).
+pub const MAX_KERNEL_PX: u32 = 101;
+
+/// Largest side of the tap footprint, px (the paper's 30 x 40 px; the image is 640 x 480).
+pub const MAX_FOOTPRINT_PX: u32 = 480;
 
 /// `Err(InvalidParam)` unless `value` is finite and `> 0` (or `>= 0` when `zero_ok`).
 fn check_positive(name: &'static str, value: f64, zero_ok: bool) -> Result<(), ControllerError> {

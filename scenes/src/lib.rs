@@ -429,6 +429,28 @@ const BUILTINS: &[BuiltinScene] = &[
     },
 ];
 
+/// Largest scene file read, bytes (4 MiB: a scene is a page of TOML; its longest lists, the
+/// scripted actions and the workspace polygon, are a few hundred lines).
+pub const MAX_SCENE_FILE_BYTES: u64 = 4 << 20;
+
+/// Reads a UTF-8 text file of at most `max_bytes`, without reading more than that (a device
+/// such as `/dev/zero` or a huge file is refused, not loaded). The error is a message.
+pub fn read_text_capped(path: &Path, max_bytes: u64) -> Result<String, String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let mut bytes = Vec::new();
+    file.take(max_bytes + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(format!(
+            "larger than {} MiB: not a scene or parameter file",
+            max_bytes >> 20
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))
+}
+
 /// The built-in scenes, in a stable order.
 pub fn builtin() -> &'static [BuiltinScene] {
     BUILTINS
@@ -452,12 +474,13 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Loads a scene file from disk.
+    /// Loads a scene file from disk (at most [`MAX_SCENE_FILE_BYTES`]).
     pub fn from_path(path: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let text =
+            read_text_capped(path, MAX_SCENE_FILE_BYTES).map_err(|message| SceneError::Io {
+                file: path.to_path_buf(),
+                message,
+            })?;
         Scene::from_toml_str(&text, path)
     }
 

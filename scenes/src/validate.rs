@@ -3,6 +3,15 @@
 use crate::{InitialSand, RegionM, Scene, ScriptedAction, Target};
 use std::path::{Path, PathBuf};
 
+/// How far inside the image the home pixel must lie, px: the tool tip's image is ~30 x 40 px
+/// at the pushing height, so at home (higher, smaller) it is seen whole at 20 px from the edge;
+/// a home on the edge leaves the tool undetected and every leg to it times out.
+pub const HOME_MARGIN_PX: f64 = 20.0;
+
+/// Smallest grain radius, metres (0.5 mm). The grains are coarse stand-ins for lumps of sand;
+/// below this a full-size bed needs tens of millions of them (see the world's grain limit).
+pub const MIN_GRAIN_RADIUS_M: f64 = 0.0005;
+
 /// Everything that can be wrong with a scene.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
@@ -69,6 +78,18 @@ impl Checker<'_> {
             Ok(())
         } else {
             Err(self.fail(field, format!("must be > 0, got {v}")))
+        }
+    }
+
+    fn in_range(&self, field: &str, v: f64, range: [f64; 2], unit: &str) -> Result<(), SceneError> {
+        self.finite(field, v)?;
+        if (range[0]..=range[1]).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.fail(
+                field,
+                format!("{v:.3e} is outside [{}, {}] {unit}", range[0], range[1]),
+            ))
         }
     }
 
@@ -177,13 +198,43 @@ impl Scene {
                 format!("{} m is not a sand grain (max 0.02 m)", m.grain_radius_m),
             ));
         }
-        c.positive(
+        // Physical ranges: beyond them the model is not sand, and the solver either stalls
+        // (a grain of 1e40 kg never moves: the run "shapes" nothing and exits 0) or crawls (a
+        // Bond number of 1e6 takes minutes per push).
+        c.in_range(
             "material.grain_density_kg_per_m3",
             m.grain_density_kg_per_m3,
+            [100.0, 20_000.0],
+            "kg/m^3 (foams to tungsten; kinetic sand ~1600)",
         )?;
-        c.non_negative("material.friction", m.friction)?;
-        c.non_negative("material.bond_number", m.bond_number)?;
-        c.non_negative("material.cohesion_gap_ratio", m.cohesion_gap_ratio)?;
+        c.in_range(
+            "material.friction",
+            m.friction,
+            [0.0, 2.0],
+            "(Coulomb coefficient; granular materials 0.2-1)",
+        )?;
+        c.in_range(
+            "material.bond_number",
+            m.bond_number,
+            [0.0, 100.0],
+            "(cohesion over grain weight; kinetic sand here 8)",
+        )?;
+        c.in_range(
+            "material.cohesion_gap_ratio",
+            m.cohesion_gap_ratio,
+            [0.0, 2.0],
+            "(bridge rupture gap over the radius; liquid bridges break within ~r)",
+        )?;
+        if m.grain_radius_m < MIN_GRAIN_RADIUS_M {
+            return Err(c.fail(
+                "material.grain_radius_m",
+                format!(
+                    "{} m is below {MIN_GRAIN_RADIUS_M} m: grains stand for lumps of sand, \
+                     and finer ones would need millions per litre",
+                    m.grain_radius_m
+                ),
+            ));
+        }
 
         match &self.initial {
             InitialSand::FlatBed { region, height_m } => {
@@ -290,10 +341,14 @@ impl Scene {
         for (i, v) in r.home_px.iter().enumerate() {
             c.finite("robot.home_px", *v)?;
             let lim = if i == 0 { w } else { h };
-            if *v < 0.0 || *v > lim {
+            if *v < HOME_MARGIN_PX || *v > lim - HOME_MARGIN_PX {
                 return Err(c.fail(
                     "robot.home_px",
-                    format!("{:?} lies outside the {w} x {h} image", r.home_px),
+                    format!(
+                        "{:?} is not at least {HOME_MARGIN_PX} px inside the {w} x {h} image: \
+                         the tool must be seen whole at home",
+                        r.home_px
+                    ),
                 ));
             }
         }

@@ -15,6 +15,74 @@ use sandservo_scenes::{InitialSand, RegionM};
 /// Settled over loose height of a rained bed (packing fraction ~0.34 loose, ~0.58 settled).
 pub const SHRINK: f64 = 0.6;
 
+/// In-layer spacing of the rain lattice, grain radii.
+const SPACING_RADII: f64 = 2.6;
+/// Spacing of the rain lattice's layers, grain radii.
+const LAYER_RADII: f64 = 1.85;
+/// Most layers the rain lattice stacks.
+const MAX_LAYERS: usize = 200;
+
+/// Most grains a world may hold. 500k grains need ~7 GiB ([`BYTES_PER_GRAIN`]) and minutes per
+/// push; past it a scene is a mistake (grains far too small, a box far too big), refused before
+/// any memory is spent.
+pub const MAX_GRAINS: usize = 500_000;
+
+/// Resident memory per grain, bytes: ~15 KiB, from the `sim` bench (154 MiB at 10.5k grains,
+/// 557 MiB at 36.5k: Rapier's bodies, colliders and contact pairs, and the renderer's share).
+pub const BYTES_PER_GRAIN: f64 = 15.0 * 1024.0;
+
+/// An upper estimate of how many grains [`grain_centers`] makes for `initial`, without making
+/// them: lattice columns over the region times lattice layers up to the highest point.
+pub fn estimated_grain_count(initial: &InitialSand, radius_m: f64, inner_size_m: [f64; 2]) -> f64 {
+    let region = initial.region();
+    let r = radius_m;
+    let width = |lo: f64, hi: f64, half: f64| (hi.min(half) - lo.max(-half)).max(0.0);
+    let wx = width(region.x_m[0], region.x_m[1], inner_size_m[0] / 2.0);
+    let wy = width(region.y_m[0], region.y_m[1], inner_size_m[1] / 2.0);
+    let top_m = match initial {
+        InitialSand::FlatBed { height_m, .. } => *height_m,
+        InitialSand::Piles {
+            base_height_m,
+            piles,
+            ..
+        } => piles
+            .iter()
+            .map(|p| p.height_m)
+            .fold(*base_height_m, f64::max),
+        // The bumps are Gaussians of amplitude below one; a few may overlap.
+        InitialSand::Loose {
+            mean_height_m,
+            roughness_m,
+            ..
+        } => mean_height_m + 3.0 * roughness_m.abs(),
+    };
+    let spacing = SPACING_RADII * r;
+    let columns = (wx / spacing + 2.0) * (wy / spacing + 2.0);
+    let layers = (top_m / SHRINK / (LAYER_RADII * r) + 2.0).min(MAX_LAYERS as f64 + 1.0);
+    columns * layers
+}
+
+/// Refuses an initial sand of more than [`MAX_GRAINS`] grains (estimated), naming the estimate
+/// and the memory it would need.
+pub fn check_grain_budget(
+    initial: &InitialSand,
+    radius_m: f64,
+    inner_size_m: [f64; 2],
+) -> Result<(), crate::SimError> {
+    let n = estimated_grain_count(initial, radius_m, inner_size_m);
+    if !(n.is_finite() && n <= MAX_GRAINS as f64) {
+        return Err(crate::error::invalid(
+            "initial",
+            format!(
+                "about {n:.3e} grains of radius {radius_m} m (~{:.3e} GiB); the limit is \
+                 {MAX_GRAINS}: use coarser grains or less sand",
+                n * BYTES_PER_GRAIN / f64::from(1u32 << 30)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Height of the initial sand's surface at `(x, y)`, metres (0 outside its region).
 pub fn surface_height_m(initial: &InitialSand, bumps: &[Bump], x: f64, y: f64) -> f64 {
     let r = initial.region();
@@ -97,13 +165,13 @@ pub fn grain_centers(
     let region = initial.region();
     let r = radius_m;
     let jitter = 0.2 * r;
-    let spacing = 2.6 * r;
+    let spacing = SPACING_RADII * r;
     // Keep a grain's surface at least a jitter away from the walls.
     let x_lo = region.x_m[0].max(-inner_size_m[0] / 2.0 + r * 1.25);
     let x_hi = region.x_m[1].min(inner_size_m[0] / 2.0 - r * 1.25);
     let y_lo = region.y_m[0].max(-inner_size_m[1] / 2.0 + r * 1.25);
     let y_hi = region.y_m[1].min(inner_size_m[1] / 2.0 - r * 1.25);
-    let dz = 1.85 * r;
+    let dz = LAYER_RADII * r;
     let mut out = Vec::new();
     let mut layer = 0usize;
     loop {
@@ -117,6 +185,10 @@ pub fn grain_centers(
                 let h = surface_height_m(initial, &bumps, x, y);
                 // The grain's top must lie under the surface (half a radius of tolerance).
                 if h > 0.0 && z + 0.5 * r <= h / SHRINK {
+                    if out.len() > MAX_GRAINS {
+                        // Over the budget: the world builder refuses it; stop allocating.
+                        return out;
+                    }
                     out.push([
                         x + rng.random_range(-jitter..jitter),
                         y + rng.random_range(-jitter..jitter),
@@ -132,7 +204,7 @@ pub fn grain_centers(
             break;
         }
         layer += 1;
-        if layer > 200 {
+        if layer > MAX_LAYERS {
             break;
         }
     }

@@ -43,6 +43,19 @@ pub struct Args {
 /// Renders the scene.
 pub fn run(args: &Args) -> Result<()> {
     let depth_format = args.depth.as_deref().map(DepthFormat::of).transpose()?;
+    // Checked before the sand is built: the image is written as PNG only (lossless; the
+    // controller's error and vision read exact pixels).
+    let png = args
+        .out
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !png {
+        bail!(
+            "--out {}: the image is written as PNG; name it FILE.png",
+            args.out.display()
+        );
+    }
     let mut scene = Scene::load(&args.scene).with_context(|| format!("scene {}", args.scene))?;
     if let Some(seed) = args.seed {
         scene.seed = seed;

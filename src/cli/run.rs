@@ -2,13 +2,17 @@
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use sandservo::controller::plant::interrupt::{Interruptible, StopRequest};
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::policy::Orientation;
+use sandservo::controller::set_opencv_threads;
 use sandservo::controller::shaping::{
     Event, FolderRecorder, IterationRecord, Recorder, RunConfig, RunOptions, RunSummary, Shaper,
     StopRule,
 };
-use sandservo::controller::{Params, set_opencv_threads};
+use sandservo::controller::shaping::{
+    ExistingOutput, OutputFolder, prepare_output_folder, write_atomic,
+};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
 use sandservo::sim::SimConfig;
 use sandservo::sim::render::{CameraEffects, RenderConfig};
@@ -16,6 +20,8 @@ use sandservo::sim::scenario;
 use sandservo::truth::TruthProbe;
 use serde::Serialize;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 const AFTER_HELP: &str = "\
@@ -119,9 +125,72 @@ pub struct Args {
     /// Controller parameters as JSON (any subset of `Params`).
     #[arg(long, value_name = "FILE")]
     pub params: Option<PathBuf>,
-    /// Output folder.
+    /// Output folder (default `runs/SCENE-sSEED`, the scene name sanitised). A folder that
+    /// already holds files is refused unless `--overwrite` or `--resume`.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the run already in the output folder, whole.
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
+    /// If the output folder holds a finished run, say so and do nothing (sweeps can rerun
+    /// safely); an interrupted or aborted one is replaced.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// A scene name as a folder name: ASCII letters, digits, `-`, `_` and inner `.` kept, anything
+/// else (path separators, `..`, spaces) replaced by `_`.
+pub fn sanitised_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let s = s.trim_matches('.').replace("..", "_");
+    if s.is_empty() { "scene".into() } else { s }
+}
+
+/// Removes the output folder when it is dropped empty: a run refused or failed before writing
+/// anything leaves no folder behind (`remove_dir` removes empty folders only).
+struct EmptyFolderGuard(PathBuf);
+
+impl Drop for EmptyFolderGuard {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir(&self.0);
+    }
+}
+
+/// The exit status of a run stopped by `signal` (the shell's convention, 128 + signal).
+fn interrupted_status(signal: usize) -> i32 {
+    128 + i32::try_from(signal).unwrap_or(0)
+}
+
+/// Ctrl-C and SIGTERM: before the run starts, the first one exits at once (nothing is written
+/// yet); once it runs, the first one asks the run to stop cleanly (`stop`) and a second one
+/// exits at once. Returns the flag that arms the immediate exit.
+fn install_signal_handlers(stop: &StopRequest) -> Result<Arc<AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let immediate = Arc::new(AtomicBool::new(true));
+    for signal in [SIGINT, SIGTERM] {
+        // The immediate exit must be registered first: it sees the flag as it was before
+        // this signal's own handler arms it.
+        signal_hook::flag::register_conditional_shutdown(
+            signal,
+            interrupted_status(signal as usize),
+            Arc::clone(&immediate),
+        )
+        .context("installing the signal handlers")?;
+        signal_hook::flag::register_usize(signal, stop.cell(), signal as usize)
+            .context("installing the signal handlers")?;
+        signal_hook::flag::register(signal, Arc::clone(&immediate))
+            .context("installing the signal handlers")?;
+    }
+    Ok(immediate)
 }
 
 /// A recorder that forwards to the folder and drives a progress bar.
@@ -180,15 +249,17 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(seed) = args.seed {
         scene.seed = seed;
     }
-    let params = match &args.params {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading params {}", path.display()))?;
-            serde_json::from_str::<Params>(&text)
-                .with_context(|| format!("params file {}", path.display()))?
-        }
-        None => Params::default(),
-    };
+    // A flag gets the same checks as the scene field it overrides.
+    if let Some(alpha) = args.alpha {
+        scene.protocol.alpha = alpha;
+    }
+    if let Some(k) = args.max_iters {
+        scene.protocol.max_iterations = k;
+    }
+    scene
+        .validate(std::path::Path::new(&format!("--flags for {}", args.scene)))
+        .context("run flags")?;
+    let params = super::read_params(args.params.as_deref())?;
     // One experiment per core: OpenCV on the calling thread.
     set_opencv_threads(1)?;
     let options = RunOptions {
@@ -217,13 +288,39 @@ pub fn run(args: &Args) -> Result<()> {
         target_error: None,
         keep_going: args.keep_going,
     };
+    let stop = StopRequest::new();
+    let immediate_exit = install_signal_handlers(&stop)?;
     let mut shaper = Shaper::from_scene(&scene, params, &options)
+        .with_context(|| format!("controller for scene `{}`", scene.name))?
+        .with_stop_request(stop.clone());
+    // Everything that does not need the sand is checked before the sand is built.
+    shaper
+        .check_ready()
         .with_context(|| format!("controller for scene `{}`", scene.name))?;
     let seed = options.seed.unwrap_or(scene.seed);
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-s{seed}", scene.name)));
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-s{seed}", sanitised_name(&scene.name))));
+    let existing = if args.overwrite {
+        ExistingOutput::Overwrite
+    } else if args.resume {
+        ExistingOutput::Resume
+    } else {
+        ExistingOutput::Refuse
+    };
+    match prepare_output_folder(&out, existing).context("output folder")? {
+        OutputFolder::Ready => {}
+        OutputFolder::Finished { rule, k } => {
+            println!(
+                "{} holds a finished run ({rule:?} at k = {k}): nothing to do (--overwrite \
+                 reruns it)",
+                out.display()
+            );
+            return Ok(());
+        }
+    }
+    let _guard = EmptyFolderGuard(out.clone());
 
     eprintln!(
         "building scene `{}` (settling the sand, making I*) ...",
@@ -239,9 +336,17 @@ pub fn run(args: &Args) -> Result<()> {
     let grains = prepared.world.grain_count();
     let (plant, desired) = SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())
         .context("simulated plant")?;
-    let mut plant = TruthProbe::new(plant, desired_truth);
+    let mut plant = Interruptible::new(TruthProbe::new(plant, desired_truth), stop.clone());
     let setup_wall_secs = t0.elapsed().as_secs_f64();
-    let iou_initial = plant.iou_now();
+    let iou_initial = plant.inner().iou_now();
+    if let Some(signal) = stop.requested() {
+        // Stopped during the set-up: nothing was written.
+        eprintln!("interrupted (signal {signal}) during the set-up: nothing written");
+        let _ = std::fs::remove_dir(&out);
+        std::process::exit(interrupted_status(signal));
+    }
+    // From here a first signal stops the run cleanly; a second exits at once.
+    immediate_exit.store(false, Ordering::SeqCst);
 
     let bar = ProgressBar::new(u64::from(shaper.config().termination.max_iterations) + 1);
     bar.set_style(
@@ -258,6 +363,7 @@ pub fn run(args: &Args) -> Result<()> {
         .run(&mut plant, &desired, &mut recorder)
         .context("shaping run")?;
 
+    let plant = plant.into_inner();
     let times = plant.plant().times();
     let truth = Truth {
         iou_initial,
@@ -272,8 +378,23 @@ pub fn run(args: &Args) -> Result<()> {
         setup_wall_secs,
     };
     let truth_path = out.join("truth.json");
-    std::fs::write(&truth_path, serde_json::to_string_pretty(&truth)?)
-        .with_context(|| format!("writing {}", truth_path.display()))?;
+    write_atomic(
+        &truth_path,
+        serde_json::to_string_pretty(&truth)?.as_bytes(),
+    )
+    .with_context(|| format!("writing {}", truth_path.display()))?;
+    if summary.termination.rule == StopRule::Interrupted {
+        let signal = stop.requested().unwrap_or(0);
+        eprintln!(
+            "interrupted (signal {signal}) at k = {}: arm stopped; kept {} (summary.json with \
+             {} iteration(s), events.jsonl, truth.json, iter_001..{:03}.png)",
+            summary.termination.k,
+            out.display(),
+            summary.iterations.len(),
+            summary.iterations.len()
+        );
+        std::process::exit(interrupted_status(signal));
+    }
 
     let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
     println!(
@@ -321,6 +442,15 @@ pub fn run(args: &Args) -> Result<()> {
 mod tests {
     use super::*;
     use clap::Parser;
+
+    #[test]
+    fn scene_names_become_folder_names_inside_runs() {
+        assert_eq!(sanitised_name("push_c"), "push_c");
+        assert_eq!(sanitised_name("../../escaped"), "___escaped");
+        assert_eq!(sanitised_name("/etc/passwd"), "_etc_passwd");
+        assert_eq!(sanitised_name("..."), "scene");
+        assert!(!sanitised_name("a/../b").contains('/'));
+    }
 
     #[derive(Debug, clap::Parser)]
     struct Cli {

@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use sandservo::controller::Params;
 use sandservo::controller::vision::{Contour, Frame, Roi, ToolDetection, Vision, Workspace};
 use serde::Serialize;
 
@@ -93,15 +92,6 @@ fn load(path: &Path) -> Result<image::RgbImage> {
         .to_rgb8())
 }
 
-fn params(path: Option<&Path>) -> Result<Params> {
-    let Some(path) = path else {
-        return Ok(Params::default());
-    };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading params {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing params {}", path.display()))
-}
-
 fn workspace(flat: &[f64]) -> Result<Workspace> {
     anyhow::ensure!(
         flat.len().is_multiple_of(2),
@@ -123,7 +113,7 @@ fn whole_image_contour(vision: &Vision, frame: &Frame, warnings: &mut Vec<String
 /// Runs the vision pipeline and prints the result.
 pub fn run(args: &Args) -> Result<()> {
     let vision = Vision::new(
-        params(args.params.as_deref())?,
+        super::read_params(args.params.as_deref())?,
         workspace(&args.workspace_px)?,
     )
     .context("controller parameters")?;

@@ -16,6 +16,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 pub mod fake;
+pub mod interrupt;
 #[cfg(feature = "sim")]
 pub mod sim;
 
@@ -95,6 +96,12 @@ pub enum PlantError {
     /// The hardware (driver, connection) failed.
     #[error("hardware: {0}")]
     Hardware(String),
+    /// A stop was requested ([`interrupt::StopRequest`]); the arm was stopped first.
+    #[error("interrupted (stop request {reason}); arm stopped")]
+    Interrupted {
+        /// The request's reason (the CLI stores the signal number).
+        reason: usize,
+    },
     /// The plant was asked for a feature this build does not have.
     #[error("built without `{feature}`: rebuild with --features {feature}")]
     NotBuilt {

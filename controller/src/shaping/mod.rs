@@ -32,6 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ControllerError, Result};
 use crate::params::Params;
+use crate::plant::interrupt::StopRequest;
 use crate::plant::{CameraFrame, Plant, PlantWallTimes};
 use crate::policy::{
     ActionSelector, AutoSelector, Choice, InteractiveSelector, Operator, Orientation, PushModel,
@@ -43,12 +44,14 @@ use crate::vision::{Frame, Vision, Workspace};
 use crate::{SeededRng, seeded_rng};
 use sandservo_scenes::{ActionKind, Protocol, PushStrategy, Scene, Selection, TerminationRule};
 
+pub use folder::{ExistingOutput, OutputFolder, prepare_output_folder, write_atomic};
 pub use record::{
     ActionRecord, Event, EventKind, FolderRecorder, IterationRecord, IterationWallSplit,
     MemoryRecorder, NullRecorder, PushRecord, Recorder, RunSummary, Termination, WallTimes,
 };
 pub use termination::{RuleFiring, StopRule, TerminationConfig, TerminationMonitor};
 
+mod folder;
 mod record;
 mod termination;
 
@@ -141,6 +144,8 @@ pub struct Shaper {
     executor: Executor,
     push: PushPolicy,
     selector: Box<dyn ActionSelector>,
+    /// A request from outside to stop (Ctrl-C); checked before each iteration.
+    stop: StopRequest,
 }
 
 impl std::fmt::Debug for Shaper {
@@ -248,6 +253,7 @@ impl Shaper {
             executor,
             push,
             selector,
+            stop: StopRequest::new(),
         })
     }
 
@@ -302,6 +308,24 @@ impl Shaper {
         &self.executor
     }
 
+    /// Stops the run when `stop` is requested: checked before each iteration; pair it with
+    /// [`crate::plant::interrupt::Interruptible`] so that the leg in flight stops at once.
+    /// The run then ends with [`StopRule::Interrupted`] and its record is finished as usual.
+    pub fn with_stop_request(mut self, stop: StopRequest) -> Self {
+        self.stop = stop;
+        self
+    }
+
+    /// Checks what can be checked before any work: a learned strategy needs its model.
+    pub fn check_ready(&self) -> Result<()> {
+        let learned_needed = self.config.strategy == PushStrategy::Learned
+            && self.config.select != Selection::Interactive;
+        if learned_needed && !self.push.has_model() {
+            return Err(ControllerError::NoPushModel);
+        }
+        Ok(())
+    }
+
     /// Runs the experiment towards `desired` (`I*`) on `plant`, recording into `recorder`
     /// (module doc). The arm is stopped when this returns, whatever happened.
     pub fn run<P: Plant + ?Sized>(
@@ -310,11 +334,7 @@ impl Shaper {
         desired: &RgbImage,
         recorder: &mut dyn Recorder,
     ) -> Result<RunSummary> {
-        let learned_needed = self.config.strategy == PushStrategy::Learned
-            && self.config.select != Selection::Interactive;
-        if learned_needed && !self.push.has_model() {
-            return Err(ControllerError::NoPushModel);
-        }
+        self.check_ready()?;
         let wall0 = Instant::now();
         let sim0_s = plant.now_s();
         let desired_frame = self.vision.frame(desired)?;
@@ -339,6 +359,12 @@ impl Shaper {
             Err(Fail::Record(e)) => return Err(e),
             Err(Fail::Abort(reason)) => {
                 let k = state.k.max(1);
+                // A failure while a stop was requested is the stop (the plant refused to move).
+                let rule = if self.stop.requested().is_some() {
+                    StopRule::Interrupted
+                } else {
+                    StopRule::Aborted
+                };
                 match state.emit(
                     now_s,
                     EventKind::Aborted {
@@ -356,7 +382,7 @@ impl Shaper {
                     }
                 }
                 Termination {
-                    rule: StopRule::Aborted,
+                    rule,
                     k,
                     detail: reason,
                 }
@@ -407,6 +433,12 @@ impl Shaper {
             .execute(plant, &home_plan(self.executor.params()))?;
         state.emit(plant.now_s(), EventKind::Homed)?;
         loop {
+            if let Some(reason) = self.stop.requested() {
+                return Err(Fail::Abort(format!(
+                    "interrupted (stop request {reason}) before iteration {}",
+                    state.k + 1
+                )));
+            }
             state.k += 1;
             if let Some(t) = self.iteration(plant, desired, state)? {
                 return Ok(t);

@@ -4,10 +4,16 @@
 //! A [`FolderRecorder`] writes:
 //! - `desired.png`: `I*`;
 //! - `iter_001.png`, `iter_002.png`, ...: `I_k`, the image each `e_k` was computed on;
-//! - `events.jsonl`: one JSON object per event (`"event"` names it; `wall_s`, `sim_s`);
+//! - `events.jsonl`: one JSON object per event (`"event"` names it; `wall_s`, `sim_s`),
+//!   written and flushed line by line as things happen (a crash loses at most the line being
+//!   written);
 //! - `summary.json`: the [`RunSummary`] (`scene`, `strategy`, `select`, `seed`, `errors`
 //!   `e_1..e_K`, `actions`, `termination`, `rules_fired`, `wall_secs`, `sim_secs`,
-//!   `iterations` with ROIs, contours and timings, `config`, `params`).
+//!   `iterations` with ROIs, contours and timings, `config`, `params`), written whole or not
+//!   at all ([`crate::shaping::write_atomic`]).
+//!
+//! The folder should be made ready first ([`crate::shaping::prepare_output_folder`]): the
+//! recorder itself overwrites what it writes.
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
@@ -419,7 +425,8 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> ControllerError {
 
 impl FolderRecorder {
     /// Creates the folder (and its parents) if needed. Files of an earlier run there are
-    /// overwritten.
+    /// overwritten: use [`crate::shaping::prepare_output_folder`] first so that two runs never
+    /// mix.
     pub fn create(dir: impl Into<PathBuf>) -> Result<Self> {
         let dir = dir.into();
         fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
@@ -455,8 +462,12 @@ impl Recorder for FolderRecorder {
         let Some(w) = self.events.as_mut() else {
             return Err(io_err(&path, "event before start"));
         };
-        serde_json::to_writer(&mut *w, event).map_err(|e| io_err(&path, e))?;
-        w.write_all(b"\n").map_err(|e| io_err(&path, e))
+        // One complete line per event, flushed at once: the file is readable while the run
+        // goes on, and a crash tears at most the line being written.
+        let mut line = serde_json::to_vec(event).map_err(|e| io_err(&path, e))?;
+        line.push(b'\n');
+        w.write_all(&line).map_err(|e| io_err(&path, e))?;
+        w.flush().map_err(|e| io_err(&path, e))
     }
 
     fn iteration(&mut self, record: &IterationRecord, image: &RgbImage) -> Result<()> {
@@ -470,6 +481,6 @@ impl Recorder for FolderRecorder {
         }
         let path = self.dir.join("summary.json");
         let text = serde_json::to_string_pretty(summary).map_err(|e| io_err(&path, e))?;
-        fs::write(&path, text + "\n").map_err(|e| io_err(&path, e))
+        crate::shaping::write_atomic(&path, (text + "\n").as_bytes())
     }
 }

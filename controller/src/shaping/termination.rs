@@ -35,6 +35,9 @@ pub enum StopRule {
     Operator,
     /// A failure (tool lost, camera stopped, leg timeout, vision error) stopped the run.
     Aborted,
+    /// A stop was requested from outside (Ctrl-C, SIGTERM): the arm was stopped at once and
+    /// the record holds the iterations done.
+    Interrupted,
 }
 
 /// One firing of a rule.

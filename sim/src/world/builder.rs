@@ -11,6 +11,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 
+/// Longest side of a sandbox, metres: a lab sandbox (the paper's is 0.46 x 0.36 m). It bounds
+/// the ground-truth heightmaps (2 mm cells: at most 2,500 x 2,500) and the neighbour grid.
+pub const MAX_BOX_SIDE_M: f64 = 5.0;
+
 /// Builds a [`SandWorld`] from explicit grain centres, without settling them; see
 /// [`SandWorld::builder`]. Every setting but the material, the box and the grains has a
 /// default: [`SimConfig::default`], base yaw 0, seed 0, the default tool and limits, and the
@@ -108,6 +112,25 @@ impl WorldBuilder {
             return Err(invalid("robot.base_yaw_rad", "must be finite"));
         }
         let [lx, ly] = sandbox.inner_size_m.map(f64::from);
+        if !(lx.is_finite() && ly.is_finite() && lx > 0.0 && ly > 0.0)
+            || lx > MAX_BOX_SIDE_M
+            || ly > MAX_BOX_SIDE_M
+        {
+            return Err(invalid(
+                "sandbox.inner_size_m",
+                format!("[{lx}, {ly}] m: each side must be in (0, {MAX_BOX_SIDE_M}] m"),
+            ));
+        }
+        if centers_m.len() > crate::init::MAX_GRAINS {
+            return Err(invalid(
+                "initial",
+                format!(
+                    "{} grains or more; the limit is {}",
+                    centers_m.len(),
+                    crate::init::MAX_GRAINS
+                ),
+            ));
+        }
         let r = material.grain_radius_m;
         for (i, c) in centers_m.iter().enumerate() {
             if c.iter().any(|v| !v.is_finite())

@@ -96,6 +96,11 @@ impl SandWorld {
     pub fn with_config(scene: &Scene, config: SimConfig) -> Result<SandWorld, SimError> {
         check_workspace_reachable(scene, &ToolShape::default())?;
         let material = SandMaterial::from_spec(&scene.material)?;
+        init::check_grain_budget(
+            &scene.initial,
+            material.grain_radius_m,
+            scene.sandbox.inner_size_m,
+        )?;
         let centers = init::grain_centers(
             &scene.initial,
             material.grain_radius_m,

@@ -1,0 +1,151 @@
+//! Stopping a run from outside: a [`StopRequest`] that a signal handler (or any thread) sets,
+//! and [`Interruptible`], a plant wrapper that turns a request into an immediate stop.
+//!
+//! Once a stop is requested, the wrapper's next call sends the zero-velocity command first
+//! (on the arm, the safety stop), then refuses every motion with [`PlantError::Interrupted`],
+//! so the leg in flight ends within one control period and the shaping loop finishes its
+//! record with [`crate::shaping::StopRule::Interrupted`].
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::{CameraFrame, Plant, PlantError, PlantWallTimes, VelocityCommand};
+
+/// A request to stop, shared between whoever asks (a signal handler) and the run. Holds the
+/// reason as a number: 0 is "no request"; the CLI stores the signal number.
+#[derive(Debug, Clone, Default)]
+pub struct StopRequest(Arc<AtomicUsize>);
+
+impl StopRequest {
+    /// No stop requested yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Requests a stop for `reason` (non-zero; 0 is ignored).
+    pub fn request(&self, reason: usize) {
+        if reason != 0 {
+            self.0.store(reason, Ordering::SeqCst);
+        }
+    }
+
+    /// The reason of the request, if one was made.
+    pub fn requested(&self) -> Option<usize> {
+        match self.0.load(Ordering::SeqCst) {
+            0 => None,
+            r => Some(r),
+        }
+    }
+
+    /// The shared cell, for registering with a signal handler (which stores the reason).
+    pub fn cell(&self) -> Arc<AtomicUsize> {
+        Arc::clone(&self.0)
+    }
+}
+
+/// A plant that stops as soon as its [`StopRequest`] is set.
+#[derive(Debug)]
+pub struct Interruptible<P> {
+    plant: P,
+    stop: StopRequest,
+    stopped: bool,
+}
+
+impl<P: Plant> Interruptible<P> {
+    /// Wraps `plant`.
+    pub fn new(plant: P, stop: StopRequest) -> Self {
+        Interruptible {
+            plant,
+            stop,
+            stopped: false,
+        }
+    }
+
+    /// The wrapped plant.
+    pub fn inner(&self) -> &P {
+        &self.plant
+    }
+
+    /// Unwraps the plant.
+    pub fn into_inner(self) -> P {
+        self.plant
+    }
+
+    /// `Err(Interrupted)` once a stop is requested, after stopping the arm (once).
+    fn check(&mut self) -> Result<(), PlantError> {
+        let Some(reason) = self.stop.requested() else {
+            return Ok(());
+        };
+        if !self.stopped {
+            self.stopped = true;
+            // The zero command first; a failing stop is reported, not hidden.
+            self.plant.stop()?;
+        }
+        Err(PlantError::Interrupted { reason })
+    }
+}
+
+impl<P: Plant> Plant for Interruptible<P> {
+    fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
+        self.check()?;
+        self.plant.latest_frame()
+    }
+    fn tool_height_m(&mut self) -> Result<f64, PlantError> {
+        self.plant.tool_height_m()
+    }
+    fn tool_yaw_rad(&mut self) -> Result<f64, PlantError> {
+        self.plant.tool_yaw_rad()
+    }
+    fn send_velocity(&mut self, command: VelocityCommand) -> Result<(), PlantError> {
+        self.check()?;
+        self.plant.send_velocity(command)
+    }
+    fn stop(&mut self) -> Result<(), PlantError> {
+        self.plant.stop()
+    }
+    fn go_home(&mut self) -> Result<(), PlantError> {
+        self.check()?;
+        self.plant.go_home()
+    }
+    fn wait_control_period(&mut self) -> Result<(), PlantError> {
+        self.check()?;
+        self.plant.wait_control_period()
+    }
+    fn settle(&mut self) -> Result<(), PlantError> {
+        self.check()?;
+        self.plant.settle()
+    }
+    fn now_s(&self) -> f64 {
+        self.plant.now_s()
+    }
+    fn wall_times(&self) -> Option<PlantWallTimes> {
+        self.plant.wall_times()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::fake::{FakePlant, FakePlantConfig};
+
+    #[test]
+    fn a_request_stops_the_arm_then_refuses_motion() {
+        let stop = StopRequest::new();
+        let config = FakePlantConfig::new(image::RgbImage::new(64, 48), [32.0, 24.0]);
+        let mut p = Interruptible::new(FakePlant::new(config), stop.clone());
+        let v = VelocityCommand {
+            vx_m_per_s: 0.01,
+            ..VelocityCommand::ZERO
+        };
+        p.send_velocity(v).expect("moves before the request");
+        assert!(p.wait_control_period().is_ok());
+        stop.request(2);
+        let err = p.wait_control_period().expect_err("interrupted");
+        assert!(
+            matches!(err, PlantError::Interrupted { reason: 2 }),
+            "{err}"
+        );
+        assert!(p.send_velocity(v).is_err(), "no motion after the request");
+        assert_eq!(p.inner().current_command(), VelocityCommand::ZERO);
+    }
+}
