@@ -167,3 +167,47 @@ fn an_output_folder_with_a_run_in_it_is_refused_before_any_work() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn resume_keeps_a_finished_run_and_does_nothing() {
+    let test = "resume_keeps_a_finished_run_and_does_nothing";
+    let out = scratch("resume");
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_sandservo"))
+            .args([
+                "run",
+                "push_small",
+                "--termination",
+                "budget",
+                "--max-iters",
+                "1",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("sandservo runs")
+    };
+    let first = run(&[]);
+    let stderr = String::from_utf8_lossy(&first.stderr);
+    if !first.status.success() && skip(test, &stderr) {
+        return;
+    }
+    assert!(first.status.success(), "{test}: {stderr}");
+    let before = std::fs::read(out.join("summary.json")).expect("summary.json");
+    let t = Instant::now();
+    let again = run(&["--resume"]);
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    assert!(again.status.success(), "{test}: {stdout}");
+    assert!(stdout.contains("finished run"), "{test}: says so: {stdout}");
+    assert!(
+        t.elapsed() < Duration::from_secs(3),
+        "{test}: before any work"
+    );
+    assert_eq!(
+        std::fs::read(out.join("summary.json")).expect("summary.json"),
+        before,
+        "{test}: the finished run is untouched"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

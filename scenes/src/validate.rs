@@ -180,11 +180,17 @@ impl Scene {
         c.finite("camera.yaw_rad", cam.yaw_rad)?;
         c.finite("camera.center_m", cam.center_m[0])?;
         c.finite("camera.center_m", cam.center_m[1])?;
-        if cam.height_m.is_nan() || cam.height_m <= sb.wall_height_m {
+        c.in_range(
+            "camera.height_m",
+            cam.height_m,
+            [0.0, 10.0],
+            "m (a camera over a lab sandbox)",
+        )?;
+        if cam.height_m <= sb.wall_height_m {
             return Err(c.fail(
                 "camera.height_m",
                 format!(
-                    "camera at {} m must be above the walls ({} m)",
+                    "camera at {:.3} m must be above the walls ({:.3} m)",
                     cam.height_m, sb.wall_height_m
                 ),
             ));

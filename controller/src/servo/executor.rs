@@ -346,7 +346,11 @@ impl Executor {
             if now_s - start_s > p.leg_timeout_s {
                 let mut missing = Vec::new();
                 if let Some(e) = xy_error_px.filter(|_| !xy_done) {
-                    missing.push(format!("tool {e:.1} px from {:?}", leg.to_px));
+                    let target = leg.to_px.map_or_else(
+                        || "its target".to_string(),
+                        |[u, v]| format!("[{u:.0}, {v:.0}] px"),
+                    );
+                    missing.push(format!("tool {e:.1} px from {target}"));
                 }
                 if let Some(z) = leg.to_height_m.filter(|_| !z_done) {
                     missing.push(format!("height {height_m:.4} m, want {z:.4} m"));
