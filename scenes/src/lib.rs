@@ -317,6 +317,7 @@ impl Default for RobotSpec {
 /// How the action type is chosen at each iteration (the paper's Hypothesis 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Selection {
     /// Follow [`Protocol::schedule`].
     #[default]
@@ -330,6 +331,7 @@ pub enum Selection {
 /// Which push strategy (paper Sect. 5.4.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum PushStrategy {
     /// The matched pair of contour samples farthest apart (eq. 14).
     #[default]
@@ -353,6 +355,7 @@ pub enum ActionKind {
 /// When an experiment stops.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum TerminationRule {
     /// Stop when `e_{k+1} > e_k` (paper Sect. 8.1).
     #[default]

@@ -40,49 +40,6 @@ Output folder (--out, default runs/SCENE-sSEED):
   truth.json     ground truth (metrics only): sand-mask IoU with the desired state before,
                  after and at each I_k, grains lost, wall time in physics and rendering";
 
-/// Push strategy (paper Sect. 6.4.3).
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum StrategyArg {
-    /// The matched pair of contour samples farthest apart.
-    Max,
-    /// The contours' centroids.
-    Average,
-    /// The network trained on the human triplets.
-    Learned,
-}
-
-/// Action-type selection.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum SelectArg {
-    /// The scene's schedule.
-    Schedule,
-    /// Push when ||x^P_k - x^P*|| > alpha ||I~_k - I~*||, else tap.
-    Auto,
-    /// A human at the keyboard (t, m, a, l, s).
-    Interactive,
-}
-
-/// How pushes set the tool's yaw (the paper's Discussion).
-#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
-pub enum OrientationArg {
-    /// Along the push direction.
-    AlongPush,
-    /// From the contour normals (the farthest pair's for max, the mean for average).
-    Normals,
-}
-
-/// Termination rule.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum TerminationArg {
-    /// e_{k+1} > e_k.
-    Strict,
-    /// e_{k+1} - e_k > 0.005.
-    Relaxed,
-    /// Only the iteration budget and the target error.
-    Budget,
-}
-
-/// Arguments of `sandservo run`.
 #[derive(Debug, clap::Args)]
 #[command(after_help = AFTER_HELP)]
 pub struct Args {
@@ -90,10 +47,10 @@ pub struct Args {
     pub scene: String,
     /// Push strategy (default: the scene's).
     #[arg(long, value_enum)]
-    pub strategy: Option<StrategyArg>,
+    pub strategy: Option<PushStrategy>,
     /// Action-type selection (default: the scene's).
     #[arg(long, value_enum)]
-    pub select: Option<SelectArg>,
+    pub select: Option<Selection>,
     /// Weight alpha of the automatic selection.
     #[arg(long)]
     pub alpha: Option<f64>,
@@ -108,7 +65,7 @@ pub struct Args {
         default_missing_value = "along-push",
         value_name = "MODE"
     )]
-    pub orientation: Option<OrientationArg>,
+    pub orientation: Option<Orientation>,
     /// Seed of the run (default: the scene's): the initial sand's packing, the camera's noise
     /// and the controller's random choices.
     #[arg(long)]
@@ -118,7 +75,7 @@ pub struct Args {
     pub max_iters: Option<u32>,
     /// Termination rule (default: the scene's).
     #[arg(long, value_enum)]
-    pub termination: Option<TerminationArg>,
+    pub termination: Option<TerminationRule>,
     /// Keep going after the termination rule fires (the paper's dashed curves).
     #[arg(long)]
     pub keep_going: bool,
@@ -263,28 +220,13 @@ pub fn run(args: &Args) -> Result<()> {
     // One experiment per core: OpenCV on the calling thread.
     set_opencv_threads(1)?;
     let options = RunOptions {
-        strategy: args.strategy.map(|s| match s {
-            StrategyArg::Max => PushStrategy::Max,
-            StrategyArg::Average => PushStrategy::Average,
-            StrategyArg::Learned => PushStrategy::Learned,
-        }),
-        select: args.select.map(|s| match s {
-            SelectArg::Schedule => Selection::Schedule,
-            SelectArg::Auto => Selection::Auto,
-            SelectArg::Interactive => Selection::Interactive,
-        }),
+        strategy: args.strategy,
+        select: args.select,
         alpha: args.alpha,
-        orientation: args.orientation.map(|o| match o {
-            OrientationArg::AlongPush => Orientation::AlongPush,
-            OrientationArg::Normals => Orientation::ContourNormals,
-        }),
+        orientation: args.orientation,
         seed: args.seed,
         max_iterations: args.max_iters,
-        termination: args.termination.map(|t| match t {
-            TerminationArg::Strict => TerminationRule::Strict,
-            TerminationArg::Relaxed => TerminationRule::Relaxed,
-            TerminationArg::Budget => TerminationRule::Budget,
-        }),
+        termination: args.termination,
         target_error: None,
         keep_going: args.keep_going,
     };
@@ -458,7 +400,7 @@ mod tests {
         run: Args,
     }
 
-    fn orientation(args: &[&str]) -> Option<OrientationArg> {
+    fn orientation(args: &[&str]) -> Option<Orientation> {
         let mut argv = vec!["run"];
         argv.extend_from_slice(args);
         Cli::try_parse_from(argv).expect("parses").run.orientation
@@ -469,16 +411,16 @@ mod tests {
         assert_eq!(orientation(&["push_c"]), None);
         assert_eq!(
             orientation(&["push_c", "--orientation"]),
-            Some(OrientationArg::AlongPush)
+            Some(Orientation::AlongPush)
         );
         assert_eq!(
             orientation(&["push_c", "--orientation=normals"]),
-            Some(OrientationArg::Normals)
+            Some(Orientation::ContourNormals)
         );
         // A bare flag before the scene does not swallow it.
         let cli = Cli::try_parse_from(["run", "--orientation", "push_c"]).expect("parses");
         assert_eq!(cli.run.scene, "push_c");
-        assert_eq!(cli.run.orientation, Some(OrientationArg::AlongPush));
+        assert_eq!(cli.run.orientation, Some(Orientation::AlongPush));
         assert!(Cli::try_parse_from(["run", "push_c", "--orientation=sideways"]).is_err());
     }
 }

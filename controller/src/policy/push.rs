@@ -14,6 +14,7 @@ use sandservo_scenes::PushStrategy;
 /// `θ = atan2(Δu, Δv)` ([`Action::Push`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Orientation {
     /// The yaw is not controlled (the paper's experiments).
     #[default]
@@ -24,6 +25,7 @@ pub enum Orientation {
     /// `N` normals of each contour for the average strategy (a circular mean, so that angles
     /// around `±π` do not cancel). The learned strategy has no normals and uses the push
     /// direction.
+    #[cfg_attr(feature = "clap", value(name = "normals"))]
     ContourNormals,
 }
 
