@@ -1,0 +1,129 @@
+//! Property tests of the parsers and validators: random and mutated scene TOML, params JSON and
+//! images never panic and never allocate without bound; an error names what is wrong.
+
+use proptest::prelude::*;
+use sandservo::controller::Params;
+use sandservo::controller::metrics::image_error_rgb;
+use sandservo::controller::params::ErrorParams;
+use sandservo::controller::vision::{Vision, Workspace};
+use sandservo::scenes::Scene;
+use std::path::Path;
+
+const PUSH_SMALL: &str = include_str!("../scenes/scenes/push_small.toml");
+
+/// push_small's TOML with its `i`-th number replaced by `value`.
+fn with_number(i: usize, value: &str) -> String {
+    let mut out = String::new();
+    let mut k = 0;
+    let mut rest = PUSH_SMALL;
+    while let Some(start) = rest.find(|c: char| c.is_ascii_digit()) {
+        let end = start
+            + rest[start..]
+                .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == '-'))
+                .unwrap_or(rest.len() - start);
+        out.push_str(&rest[..start]);
+        if k == i {
+            out.push_str(value);
+        } else {
+            out.push_str(&rest[start..end]);
+        }
+        k += 1;
+        rest = &rest[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+fn numbers() -> impl Strategy<Value = String> {
+    prop_oneof![
+        Just("0".to_string()),
+        Just("-1".to_string()),
+        Just("1e300".to_string()),
+        Just("-1e300".to_string()),
+        Just("nan".to_string()),
+        Just("inf".to_string()),
+        Just("1e9".to_string()),
+        Just("0.0000001".to_string()),
+        any::<f64>().prop_map(|v| format!("{v:e}")),
+        any::<i64>().prop_map(|v| v.to_string()),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Any number of push_small replaced by an extreme value: the scene loads or is refused
+    /// with an error naming the file; it never panics.
+    #[test]
+    fn mutated_scene_numbers_never_panic(i in 0usize..80, value in numbers()) {
+        let text = with_number(i, &value);
+        if let Err(e) = Scene::from_toml_str(&text, Path::new("mutated.toml")) {
+            prop_assert!(e.to_string().contains("mutated.toml"), "{e}");
+        }
+    }
+
+    /// Bytes cut out of the scene or random text: never a panic.
+    #[test]
+    fn truncated_or_random_scene_text_never_panics(
+        cut in 0usize..PUSH_SMALL.len(),
+        len in 0usize..64,
+        junk in "\\PC{0,64}",
+    ) {
+        let mut text = PUSH_SMALL.to_string();
+        let end = (cut + len).min(text.len());
+        if text.is_char_boundary(cut) && text.is_char_boundary(end) {
+            text.replace_range(cut..end, &junk);
+        }
+        let _ = Scene::from_toml_str(&text, Path::new("junk.toml"));
+    }
+
+    /// Params JSON with random sizes and thresholds: validation accepts or names the field; a
+    /// vision pipeline built from accepted params processes a small image without panicking.
+    #[test]
+    fn params_json_is_accepted_or_named(
+        samples in prop_oneof![Just(0usize), Just(1), 2usize..50, Just(1_000_000_000)],
+        kernel in prop_oneof![0u32..12, Just(100_000)],
+        tie in prop_oneof![Just(-1.0f64), 0.0f64..20.0, Just(f64::MAX)],
+        footprint in prop_oneof![Just(0u32), 1u32..64, Just(1_000_000)],
+    ) {
+        let json = format!(
+            r#"{{"contour": {{"samples": {samples}}}, "segmentation": {{"sand_kernel_px": {kernel}}},
+               "tap": {{"tie_tolerance": {tie:e}, "footprint_width_px": {footprint}}}}}"#
+        );
+        let params: Params = match serde_json::from_str(&json) {
+            Ok(p) => p,
+            Err(_) => return Ok(()),
+        };
+        match Vision::new(params, Workspace::whole_image()) {
+            Err(e) => {
+                let msg = e.to_string();
+                prop_assert!(
+                    ["contour.samples", "sand_kernel_px", "tie_tolerance", "footprint"]
+                        .iter()
+                        .any(|f| msg.contains(f)),
+                    "{msg}"
+                );
+            }
+            Ok(vision) => {
+                let img = image::RgbImage::from_pixel(64, 48, image::Rgb([170, 170, 165]));
+                let _ = vision.frame(&img);
+            }
+        }
+    }
+
+    /// Images of any small size and content: the error and the vision pipeline return a
+    /// value or an error, never a panic.
+    #[test]
+    fn images_of_any_size_never_panic(
+        w in 0u32..40, h in 0u32..40, w2 in 0u32..40, seed in any::<u64>(),
+    ) {
+        let mut s = seed | 1;
+        let mut next = move || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s & 0xff) as u8 };
+        let img = image::RgbImage::from_fn(w, h, |_, _| image::Rgb([next(), next(), next()]));
+        let other = image::RgbImage::from_fn(w2, h, |_, _| image::Rgb([next(), next(), next()]));
+        let _ = image_error_rgb(&img, &other, &ErrorParams::default());
+        let _ = image_error_rgb(&img, &img, &ErrorParams::default());
+        let vision = Vision::new(Params::default(), Workspace::whole_image()).expect("defaults");
+        let _ = vision.frame(&img);
+    }
+}
