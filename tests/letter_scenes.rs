@@ -8,26 +8,24 @@ use sandservo::scenes::{Scene, real_data};
 use sandservo::sim::render::{CameraEffects, ENV_REQUIRE_ADAPTER, RenderConfig};
 use sandservo::sim::{SimConfig, scenario};
 
-/// Rows of the profiles: v = 0, 20, ..., 460.
-fn rows() -> Vec<u32> {
-    (0..24).map(|k| 20 * k).collect()
+/// The real letters' profiles (`scenes/letters/real_profiles.toml`: u of the sand's rightmost
+/// column at each row).
+#[derive(Debug, serde::Deserialize)]
+struct RealProfiles {
+    rows_px: Vec<u32>,
+    push_c_letter: Vec<u32>,
+    push_e_letter: Vec<u32>,
+    push_sigma_letter: Vec<u32>,
 }
 
-/// The real letters' profiles (u of the sand's rightmost column at each row): the C measured
-/// on `ref_C.png`, the E and the Σ on real images of the paper's setup not shipped here
-/// (issue 11).
-const REAL_C: [u32; 24] = [
-    392, 391, 377, 369, 340, 337, 317, 306, 288, 277, 270, 273, 273, 274, 278, 291, 303, 313, 321,
-    326, 337, 372, 370, 396,
-];
-const REAL_E: [u32; 24] = [
-    419, 418, 416, 415, 406, 261, 249, 248, 253, 262, 408, 408, 407, 406, 405, 279, 259, 258, 255,
-    273, 415, 414, 417, 417,
-];
-const REAL_SIGMA: [u32; 24] = [
-    384, 370, 349, 317, 283, 245, 239, 272, 299, 325, 350, 374, 388, 393, 389, 370, 345, 319, 294,
-    273, 262, 300, 337, 357,
-];
+fn real_profiles() -> RealProfiles {
+    let p: RealProfiles = toml::from_str(include_str!("../scenes/letters/real_profiles.toml"))
+        .expect("real_profiles.toml parses");
+    for l in [&p.push_c_letter, &p.push_e_letter, &p.push_sigma_letter] {
+        assert_eq!(l.len(), p.rows_px.len(), "one u per row");
+    }
+    p
+}
 
 /// Target for the mean |du| between the desired and the real profile, px.
 const MAX_MEAN_DU_PX: f64 = 15.0;
@@ -50,8 +48,9 @@ fn the_real_c_profile_is_what_ref_c_shows() {
     let img = image::open(dir.join("images/ref_C.png"))
         .expect("ref_C.png")
         .to_rgb8();
-    let p = sand_profile_px(&img, &rows()).expect("profile");
-    let du = mean_abs_du(&p, &REAL_C);
+    let real = real_profiles();
+    let p = sand_profile_px(&img, &real.rows_px).expect("profile");
+    let du = mean_abs_du(&p, &real.push_c_letter);
     eprintln!("{test}: {p:?}, mean |du| {du:.2} px");
     assert!(du < 1.0, "{test}: ref_C.png's profile is {p:?}");
 }
@@ -60,10 +59,11 @@ fn the_real_c_profile_is_what_ref_c_shows() {
 fn letter_scenes_match_the_real_letters() {
     let test = "letter_scenes_match_the_real_letters";
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/letters");
+    let profiles = real_profiles();
     for (name, real) in [
-        ("push_c_letter", &REAL_C),
-        ("push_e_letter", &REAL_E),
-        ("push_sigma_letter", &REAL_SIGMA),
+        ("push_c_letter", &profiles.push_c_letter),
+        ("push_e_letter", &profiles.push_e_letter),
+        ("push_sigma_letter", &profiles.push_sigma_letter),
     ] {
         let path = dir.join(format!("{name}.toml"));
         let scene = Scene::load(&path.to_string_lossy()).expect("letter scene");
@@ -82,7 +82,7 @@ fn letter_scenes_match_the_real_letters() {
                 panic!("{test}: {name}: {e}");
             }
         };
-        let profile = sand_profile_px(&prepared.desired, &rows()).expect("profile");
+        let profile = sand_profile_px(&prepared.desired, &profiles.rows_px).expect("profile");
         let du = mean_abs_du(&profile, real);
         let shown: Vec<u32> = profile.iter().map(|p| p.unwrap_or(0)).collect();
         eprintln!("{test}: {name}: desired {shown:?}, real {real:?}, mean |du| {du:.1} px");

@@ -1,8 +1,12 @@
-//! Property tests of the parsers and validators: random and mutated scene TOML, params JSON and
-//! images never panic and never allocate without bound; an error names what is wrong.
+//! Property tests of the parsers and validators: random and mutated scene TOML, params JSON, the
+//! human triplet text format and images never panic and never allocate without bound; an error
+//! names what is wrong.
 
 use proptest::prelude::*;
 use sandservo::controller::Params;
+use sandservo::controller::dataset::triplets::{
+    parse_action_line, parse_contours_line, parse_lines,
+};
 use sandservo::controller::metrics::image_error_rgb;
 use sandservo::controller::params::ErrorParams;
 use sandservo::controller::vision::{Vision, Workspace};
@@ -125,5 +129,34 @@ proptest! {
         let _ = image_error_rgb(&img, &img, &ErrorParams::default());
         let vision = Vision::new(Params::default(), Workspace::whole_image()).expect("defaults");
         let _ = vision.frame(&img);
+    }
+
+    /// Triplet lines of random tokens: parsed, or an error naming the line (and the token or
+    /// the count); a valid line round-trips.
+    #[test]
+    fn triplet_lines_parse_or_name_the_line(
+        tokens in proptest::collection::vec(
+            prop_oneof![
+                (0u32..640).prop_map(|v| v.to_string()),
+                Just("nan".to_string()),
+                Just("1e308".to_string()),
+                "\\PC{1,6}",
+            ],
+            0..60,
+        ),
+        n in 1usize..12,
+    ) {
+        let line = tokens.join("\t");
+        let text = format!("\n{line}\n");
+        match parse_lines(&text, "U.txt", |l| parse_contours_line(l, n)) {
+            Ok(pairs) => {
+                prop_assert_eq!(pairs.len(), usize::from(!line.trim().is_empty()));
+                if let Some((a, b)) = pairs.first() {
+                    prop_assert_eq!(a.len() + b.len(), 2 * n);
+                }
+            }
+            Err(e) => prop_assert!(e.to_string().starts_with("U.txt, line 2"), "{}", e),
+        }
+        let _ = parse_action_line(&line);
     }
 }

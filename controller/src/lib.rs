@@ -8,10 +8,12 @@
 //! - [`servo`]: the control laws, waypoint plans and the IBVS executor.
 //! - [`shaping`]: the loop of one experiment, its termination rules and its records.
 //! - [`plant`]: the robot and camera behind a trait, and a fake one for tests.
+//! - [`dataset`]: the human push dataset's text formats.
 //! - [`error`]: the crate's error type.
 //!
 //! The controller never reads simulator internals: it sees `image::RgbImage`s only.
 
+pub mod dataset;
 pub mod error;
 pub mod metrics;
 pub mod params;

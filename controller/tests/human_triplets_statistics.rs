@@ -6,25 +6,12 @@
 //! so the paper's 42 px was most likely computed on v-ordered pairs.
 
 use sandservo_controller::Params;
+use sandservo_controller::dataset::triplets::{read_actions, read_contours};
 use sandservo_controller::params::ContourMatching;
 use sandservo_controller::vision::{
-    Contour, joint_height_px, match_contours, matched_distance_px, mean_pair_distance_px,
-    pair_contours,
+    joint_height_px, match_contours, matched_distance_px, mean_pair_distance_px, pair_contours,
 };
 use sandservo_scenes::real_data;
-
-fn parse_line(line: &str, n: usize) -> (Contour, Contour) {
-    let vals: Vec<f64> = line
-        .split_whitespace()
-        .map(|t| {
-            t.parse::<f64>()
-                .unwrap_or_else(|e| panic!("bad number {t:?}: {e}"))
-        })
-        .collect();
-    assert_eq!(vals.len(), 4 * n, "a triplet line holds 4N integers");
-    let contour = |s: &[f64]| Contour::new(s.chunks(2).map(|c| [c[0], c[1]]).collect());
-    (contour(&vals[..2 * n]), contour(&vals[2 * n..]))
-}
 
 fn mean_std(xs: &[f64]) -> (f64, f64) {
     let n = xs.len() as f64;
@@ -39,16 +26,14 @@ fn mean_distance_and_height_are_near_the_papers() {
         return;
     };
     let path = dir.join("triplets").join("U_push_contours_V3.txt");
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
     let p = Params::default();
     let n = p.contour.samples;
+    let pairs = read_contours(&path, n).unwrap_or_else(|e| panic!("{e}"));
     let (mut d, mut d_unmatched, mut dv, mut change) = (vec![], vec![], vec![], vec![]);
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let (before, after) = parse_line(line, n);
+    for (before, after) in pairs {
         // The stored contours are sorted by v, the order this crate's `x^P` uses.
         for c in [&before, &after] {
-            assert!(c.points_px.windows(2).all(|w| w[0][1] <= w[1][1]), "{line}");
+            assert!(c.points_px.windows(2).all(|w| w[0][1] <= w[1][1]), "{c:?}");
         }
         d.push(matched_distance_px(&before, &after).expect("same N"));
         let by_v = pair_contours(&before, &after, ContourMatching::ByV).expect("same N");
@@ -99,22 +84,12 @@ fn mean_distance_and_height_are_near_the_papers() {
 
     // tau_u: every stored push moves the tool by more than 5 px (S to E).
     let path = dir.join("triplets").join("Y_push_V3.txt");
-    let actions = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
-    let mut shortest = f64::INFINITY;
-    let mut count = 0;
-    for line in actions.lines().filter(|l| !l.trim().is_empty()) {
-        let a: Vec<f64> = line
-            .split_whitespace()
-            .map(|t| {
-                t.parse::<f64>()
-                    .unwrap_or_else(|e| panic!("bad number {t:?}: {e}"))
-            })
-            .collect();
-        assert_eq!(a.len(), 4, "u_S v_S u_E v_E");
-        shortest = shortest.min(((a[2] - a[0]).powi(2) + (a[3] - a[1]).powi(2)).sqrt());
-        count += 1;
-    }
+    let actions = read_actions(&path).unwrap_or_else(|e| panic!("{e}"));
+    let shortest = actions
+        .iter()
+        .map(|a| ((a[2] - a[0]).powi(2) + (a[3] - a[1]).powi(2)).sqrt())
+        .fold(f64::INFINITY, f64::min);
+    let count = actions.len();
     assert_eq!(count, d.len(), "one action per triplet");
     eprintln!("shortest push |E - S| = {shortest:.1} px (tau_u = 5 px)");
 }

@@ -1,0 +1,116 @@
+#!/usr/bin/env python3
+"""Calibrates a letter scene's scripted pushes so that its desired image follows the real letter.
+
+An offline aid for scene authors (not part of the build or CI; needs python3, numpy and
+OpenCV's Python bindings, e.g. `apt-get install python3-opencv`). It writes lanes of horizontal
+pushes (tool 2 cm wide, yaw 0) every SPACING mm across the image, each ending where the real
+profile (scenes/letters/real_profiles.toml) is deepest under the tool's face, then repeats:
+render the desired image with `sandservo render SCENE --desired`, measure its profile (the
+rightmost column of the largest sand blob at rows v = 0, 20, ..., 460, as the tests do) and the
+contour roughness (perimeter over the perimeter after a sigma-15 px blur, as the look contract
+does), and move each lane's end by 0.8 of the error at its row. A push is chaotic, so the
+numbers move by a few px and a few hundredths of roughness between rounds and between seeds:
+check the result with other seeds (`--seed`) before adopting it.
+
+Usage: scripts/calibrate_letter.py LETTER ROUNDS [--spacing-mm 6] [--seed S] [--state FILE]
+  LETTER: push_c_letter | push_e_letter | push_sigma_letter
+Writes OUT_DIR/LETTER.toml (a copy of scenes/letters/LETTER.toml with the new actions) and
+OUT_DIR/LETTER_desired.png each round (OUT_DIR: --out, default /tmp/calibrate-letter).
+"""
+import argparse, json, os, re, subprocess, sys, tomllib
+import numpy as np
+import cv2
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# Camera of the letter scenes: 0.40 m up, fx 615 px, the sand's top 24 mm above the floor.
+M_PER_PX = 0.000611
+U_CENTRE, V_CENTRE = 320, 240
+U_INITIAL = 415  # the initial straight contour
+TOOL_HALF_X_M = 0.012  # the tip's half length along the push
+START_X_M = 0.1  # pushes start outside the bed
+
+
+def profile_and_roughness(path, rows):
+    img = cv2.imread(path)
+    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+    sand = ((hsv[:, :, 1] < 70) & (hsv[:, :, 2] > 110)).astype(np.uint8) * 255
+    sand = cv2.morphologyEx(sand, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    _, lab, st, _ = cv2.connectedComponentsWithStats(sand, connectivity=8)
+    blob = (lab == 1 + int(np.argmax(st[1:, cv2.CC_STAT_AREA]))).astype(np.uint8) * 255
+    prof = np.array([int(np.nonzero(blob[v])[0].max()) if blob[v].any() else 0
+                     for v in range(blob.shape[0])])
+
+    def perimeter(mask):
+        cs, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        return cv2.arcLength(max(cs, key=cv2.contourArea), True)
+
+    f = cv2.GaussianBlur(blob.astype(np.float32) / 255, (0, 0), 15,
+                         borderType=cv2.BORDER_REFLECT_101)
+    smooth = (f > 0.5 - 1e-6).astype(np.uint8) * 255
+    return prof, perimeter(blob) / perimeter(smooth)
+
+
+def lanes(target_u, spacing_m, corr):
+    """Horizontal pushes every spacing_m along y: (index, row, start, end)."""
+    y_top = V_CENTRE * M_PER_PX
+    n = int(2 * y_top / spacing_m)
+    out = []
+    for i in range(n + 1):
+        y = y_top - i * spacing_m
+        v = V_CENTRE - y / M_PER_PX
+        lo, hi = int(max(0, v - 10)), int(min(len(target_u) - 1, v + 10))
+        u = float(np.min(target_u[lo:hi + 1]))
+        if U_INITIAL - u < 4:
+            continue
+        x_end = (u - U_CENTRE) * M_PER_PX + TOOL_HALF_X_M - corr.get(str(i), 0.0)
+        out.append((i, v, [START_X_M, y], [x_end, y]))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("letter")
+    ap.add_argument("rounds", type=int)
+    ap.add_argument("--spacing-mm", type=float, default=6.0)
+    ap.add_argument("--seed", type=int)
+    ap.add_argument("--state", help="JSON file of the lane corrections (kept between runs)")
+    ap.add_argument("--out", default="/tmp/calibrate-letter")
+    ap.add_argument("--bin", default=os.path.join(
+        os.environ.get("CARGO_TARGET_DIR", "/var/cache/sandservo/target"), "release/sandservo"))
+    a = ap.parse_args()
+    with open(os.path.join(ROOT, "scenes/letters/real_profiles.toml"), "rb") as f:
+        real = tomllib.load(f)
+    rows, real_u = real["rows_px"], real[a.letter]
+    target = np.interp(np.arange(480), rows, real_u)
+    os.makedirs(a.out, exist_ok=True)
+    state = a.state or os.path.join(a.out, f"{a.letter}_state.json")
+    corr = json.load(open(state)) if os.path.exists(state) else {}
+    src = open(os.path.join(ROOT, f"scenes/letters/{a.letter}.toml")).read()
+    for r in range(a.rounds):
+        pushes = lanes(target, a.spacing_mm / 1000, corr)
+        actions = "\n".join(
+            f'  {{ kind = "push", from_m = [{s[0]:.4f}, {s[1]:.4f}], '
+            f'to_m = [{e[0]:.4f}, {e[1]:.4f}] }},' for _, _, s, e in pushes)
+        scene = os.path.join(a.out, f"{a.letter}.toml")
+        with open(scene, "w") as f:
+            f.write(re.sub(r"actions = \[\n.*?\n\]", "actions = [\n" + actions + "\n]", src,
+                           flags=re.S))
+        png = os.path.join(a.out, f"{a.letter}_desired.png")
+        cmd = [a.bin, "render", scene, "--desired", "--out", png]
+        if a.seed is not None:
+            cmd += ["--seed", str(a.seed)]
+        subprocess.run(cmd, check=True, capture_output=True)
+        prof, rough = profile_and_roughness(png, rows)
+        du = np.mean([abs(prof[v] - u) for v, u in zip(rows, real_u)])
+        print(f"round {r}: {len(pushes)} pushes, mean |du| {du:.1f} px, roughness {rough:.3f}",
+              flush=True)
+        for i, v, _, _ in pushes:
+            lo, hi = max(0, int(v) - 6), min(480, int(v) + 7)
+            err_px = np.mean(prof[lo:hi]) - np.mean(target[lo:hi])  # > 0: not deep enough
+            corr[str(i)] = float(np.clip(corr.get(str(i), 0.0) + 0.8 * err_px * M_PER_PX,
+                                         -0.03, 0.05))
+        json.dump(corr, open(state, "w"))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
