@@ -1,4 +1,4 @@
-//! Simulator speed and memory (issue 3), on the full-size pushing scene `push_c` (~10k grains):
+//! Simulator speed and memory (issue 3), on the full-size pushing scene `push_c` (~11.7k grains):
 //! - `push_contact_0.25s/{window,all_dynamic}`: 0.25 s of simulated pushing in contact with the
 //!   sand; simulated seconds per wall second = 0.25 / time;
 //! - `full_push_action/window`: one whole scripted push (lift, travel, descend, push 12 cm,
@@ -34,12 +34,14 @@ fn bench_sim(c: &mut Criterion) {
         peak_rss_mib()
     );
     let params = ScriptParams::from_robot(&scene.robot);
-    // Park the tool just outside the contour, at push height, ready to push along -x.
+    // Park the tool just outside the contour (the bed's straight right edge), at push height,
+    // ready to push along -x.
+    let edge_m = scene.initial.region().x_m[1];
     let start = base.snapshot_bytes().expect("snapshot");
     let mut ready = base;
     move_to(
         &mut ready,
-        [0.06, 0.0, params.travel_height_m],
+        [edge_m + 0.03, 0.0, params.travel_height_m],
         0.1,
         0.1,
         10.0,
@@ -47,7 +49,7 @@ fn bench_sim(c: &mut Criterion) {
     .expect("travel");
     move_to(
         &mut ready,
-        [0.06, 0.0, params.push_height_m],
+        [edge_m + 0.03, 0.0, params.push_height_m],
         0.1,
         0.1,
         10.0,
@@ -55,7 +57,7 @@ fn bench_sim(c: &mut Criterion) {
     .expect("descend");
     move_to(
         &mut ready,
-        [0.025, 0.0, params.push_height_m],
+        [edge_m - 0.005, 0.0, params.push_height_m],
         0.05,
         0.05,
         10.0,
@@ -76,15 +78,23 @@ fn bench_sim(c: &mut Criterion) {
         group.bench_function(format!("push_contact_0.25s/{name}"), |b| {
             b.iter(|| {
                 w.restore_bytes(&snapshot).expect("restore");
-                move_to(&mut w, [0.0125, 0.0, params.push_height_m], 0.05, 0.05, 5.0)
+                // 12.5 mm along -x at 5 cm/s: 0.25 s in contact.
+                move_to(
+                    &mut w,
+                    [edge_m - 0.0175, 0.0, params.push_height_m],
+                    0.05,
+                    0.05,
+                    5.0,
+                )
                     .expect("push");
             })
         });
     }
     w.set_config(SimConfig::default()).expect("valid config");
+    // A 12 cm push from 6 cm outside the contour.
     let push = ScriptedAction::Push {
-        from_m: [0.09, 0.05],
-        to_m: [-0.03, 0.05],
+        from_m: [edge_m + 0.06, 0.05],
+        to_m: [edge_m - 0.06, 0.05],
         yaw_rad: 0.0,
     };
     group.bench_function("full_push_action/window", |b| {

@@ -106,6 +106,11 @@ pub struct Lighting {
     /// Elevation of the key light above the horizon, radians.
     pub key_elevation_rad: f32,
     /// Share of ambient light on a flat, unoccluded surface (the key light gives the rest).
+    /// 0.75, from the dark tail of the real pushed images' sand (5th percentile of V 126-136
+    /// on `ref.png`, `refD2.png`, `ref_C.png`, `ref_exp2.png`): at 0.55 the slopes of pushed
+    /// heaps facing away from the key light rendered at 104-115, dark enough to fall out of
+    /// the sand mask and pull the measured outline into the sand; at 0.75 the letters' desired
+    /// images give 125-135. A flat surface's brightness does not depend on it.
     pub ambient_fraction: f32,
     /// Darkening of the surface where it bridges a gap between grains (its cavity term).
     pub grain_occlusion: f32,
@@ -129,7 +134,7 @@ impl Default for Lighting {
         Self {
             key_azimuth_rad: 135f32.to_radians(),
             key_elevation_rad: 50f32.to_radians(),
-            ambient_fraction: 0.55,
+            ambient_fraction: 0.75,
             grain_occlusion: 0.05,
             relief_occlusion: 0.6,
             shadow_strength: 0.55,
