@@ -86,7 +86,7 @@ fn bench_sim(c: &mut Criterion) {
                     0.05,
                     5.0,
                 )
-                    .expect("push");
+                .expect("push");
             })
         });
     }
