@@ -16,6 +16,9 @@ pub struct Heightmap {
     pub height_m: Vec<f64>,
 }
 
+/// Most cells of a heightmap (16M: 128 MiB of heights).
+pub const MAX_CELLS: usize = 1 << 24;
+
 impl Heightmap {
     /// Builds the heightmap of grains of radius `radius_m` over a `size_m` floor centred on
     /// the origin: each cell holds the highest sphere surface over its centre.
@@ -25,8 +28,28 @@ impl Heightmap {
         size_m: [f64; 2],
         cell_m: f64,
     ) -> Self {
-        let nx = (size_m[0] / cell_m).ceil().max(1.0) as usize;
-        let ny = (size_m[1] / cell_m).ceil().max(1.0) as usize;
+        // Cells per side, as floats first: a huge floor or a tiny (or non-finite) cell must not
+        // overflow or wrap the grid size. The world's box is at most 5 m a side
+        // (`MAX_BOX_SIDE_M`), 2,500 cells of 2 mm; a direct call beyond `MAX_CELLS` gets
+        // coarser cells instead of an allocation that cannot succeed.
+        let mut cell_m = if cell_m.is_finite() && cell_m > 0.0 {
+            cell_m
+        } else {
+            f64::MAX
+        };
+        let side = |len: f64, cell: f64| {
+            let n = (len / cell).ceil();
+            if n.is_finite() {
+                n.clamp(1.0, MAX_CELLS as f64) as usize
+            } else {
+                1
+            }
+        };
+        let (mut nx, mut ny) = (side(size_m[0], cell_m), side(size_m[1], cell_m));
+        while nx.saturating_mul(ny) > MAX_CELLS {
+            cell_m *= 1.05;
+            (nx, ny) = (side(size_m[0], cell_m), side(size_m[1], cell_m));
+        }
         let origin_m = [-size_m[0] / 2.0, -size_m[1] / 2.0];
         let mut height_m = vec![0.0f64; nx * ny];
         let r = radius_m;
@@ -137,4 +160,29 @@ pub struct GrainCount {
     pub total: usize,
     /// Grains outside the box interior or under the floor.
     pub lost: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn huge_or_degenerate_floors_give_a_bounded_grid() {
+        let grains = [[0.0f32, 0.0, 0.003]];
+        for (size, cell) in [
+            ([1e9, 1e9], 0.002),
+            ([0.4, 0.3], 1e-12),
+            ([f64::NAN, 0.3], 0.002),
+            ([0.4, 0.3], f64::NAN),
+        ] {
+            let h = Heightmap::from_grains(&grains, 0.003, size, cell);
+            assert!(
+                h.nx * h.ny <= MAX_CELLS && h.nx >= 1 && h.ny >= 1,
+                "{size:?} {cell}"
+            );
+            assert_eq!(h.height_m.len(), h.nx * h.ny);
+        }
+        let h = Heightmap::from_grains(&grains, 0.003, [0.4, 0.3], 0.002);
+        assert_eq!((h.nx, h.ny), (200, 150), "ordinary floors keep their cells");
+    }
 }
