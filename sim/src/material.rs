@@ -106,7 +106,9 @@ pub struct SimConfig {
     /// Physics time step, seconds. 1/120 s: the tool command runs at 100 Hz and is held
     /// (zero-order) across steps; stiff mm contacts need the short step.
     pub dt_s: f64,
-    /// Solver iterations per step (8 keeps overlaps < 0.05 r under cohesion).
+    /// Solver iterations per step. 4: resting overlaps are held by the contact stiffness
+    /// ([`SimConfig::contact_natural_frequency_hz`]); 8 costs about twice Rapier's time and
+    /// left a 6 cm push's footprint 8.1 % covered against 2.5 % (the physics tests).
     pub solver_iterations: usize,
     /// Contact natural frequency, Hz (Rapier's default 30 Hz is far too soft for mm grains).
     /// 360 Hz keeps the resting overlaps under cohesion of 8 grain weights below the wake
