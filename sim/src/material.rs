@@ -107,7 +107,7 @@ pub struct SimConfig {
     /// (zero-order) across steps; stiff mm contacts need the short step.
     pub dt_s: f64,
     /// Solver iterations per step. 4: resting overlaps are held by the contact stiffness
-    /// ([`SimConfig::contact_natural_frequency_hz`]); 8 costs about twice Rapier's time and
+    /// ([`SimConfig::contact_natural_frequency_hz`]); 8 doubles the constraint solver's work and
     /// left a 6 cm push's footprint 8.1 % covered against 2.5 % (the physics tests).
     pub solver_iterations: usize,
     /// Contact natural frequency, Hz (Rapier's default 30 Hz is far too soft for mm grains).
