@@ -26,6 +26,8 @@ enum Command {
     /// Compare the simulated camera with the real one: look statistics and the image error's
     /// scale, and a side-by-side picture.
     Realism(cli::realism::Args),
+    /// The push dataset: its statistics.
+    Dataset(cli::dataset::Args),
 }
 
 fn main() -> Result<()> {
@@ -36,5 +38,6 @@ fn main() -> Result<()> {
         Command::Vision(args) => cli::vision::run(&args),
         Command::Run(args) => cli::run::run(&args),
         Command::Realism(args) => cli::realism::run(&args),
+        Command::Dataset(args) => cli::dataset::run(&args),
     }
 }

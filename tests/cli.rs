@@ -80,3 +80,51 @@ fn bad_input_fails_with_a_message_naming_it() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/nonexistent/image.png"), "{err}");
 }
+
+#[test]
+fn dataset_stats_reproduce_the_papers_figures_and_name_bad_lines() {
+    let test = "dataset_stats_reproduce_the_papers_figures_and_name_bad_lines";
+    // A malformed dataset: the error names the file and the line.
+    let dir = std::env::temp_dir().join(format!("sandservo-dataset-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let good: Vec<String> = (0..40).map(|i| (100 + i).to_string()).collect();
+    std::fs::write(
+        dir.join("U_push_contours_V3.txt"),
+        format!(
+            "{}\n{}\t999999999\n",
+            good.join("\t"),
+            good[..39].join("\t")
+        ),
+    )
+    .expect("file");
+    let out = sandservo(&["dataset", "stats", "--data", &dir.to_string_lossy()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{test}: malformed data accepted");
+    assert!(
+        stderr.contains("U_push_contours_V3.txt, line 2"),
+        "{test}: {stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let Some(real) = real_data::dir_or_skip(test) else {
+        return;
+    };
+    let out = sandservo(&[
+        "dataset",
+        "stats",
+        "--data",
+        &real.join("triplets").to_string_lossy(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{test}: {stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().expect("a JSON line")).expect("JSON");
+    assert_eq!(json["triplets"], 3539);
+    let d = json["d_by_v_px"]["mean"].as_f64().expect("d");
+    let dv = json["dv_px"]["mean"].as_f64().expect("dv");
+    assert!((d - 42.0).abs() < 4.2, "{test}: mu(d) {d:.1} px, paper 42");
+    assert!(
+        (dv - 100.0).abs() < 10.0,
+        "{test}: mu(dv) {dv:.1} px, paper 100"
+    );
+}

@@ -6,6 +6,7 @@
 //! so the paper's 42 px was most likely computed on v-ordered pairs.
 
 use sandservo_controller::Params;
+use sandservo_controller::dataset::stats::dataset_stats;
 use sandservo_controller::dataset::triplets::{read_actions, read_contours};
 use sandservo_controller::params::ContourMatching;
 use sandservo_controller::vision::{
@@ -51,9 +52,16 @@ fn mean_distance_and_height_are_near_the_papers() {
         change.push(norm);
     }
     assert_eq!(d.len(), 3539, "the paper's dataset has 3,539 triplets");
+    // The library's statistics (what `sandservo dataset stats` prints) agree with the
+    // per-triplet figures above.
+    let pairs = read_contours(&path, n).unwrap_or_else(|e| panic!("{e}"));
+    let stats = dataset_stats(&pairs, &[]).expect("stats");
     let (mu_d, sigma_d) = mean_std(&d);
     let (mu_d_raw, sigma_d_raw) = mean_std(&d_unmatched);
     let (mu_dv, sigma_dv) = mean_std(&dv);
+    assert!((stats.d_matched_px.mean - mu_d).abs() < 1e-9, "{stats:?}");
+    assert!((stats.d_by_v_px.mean - mu_d_raw).abs() < 1e-9, "{stats:?}");
+    assert!((stats.dv_px.mean - mu_dv).abs() < 1e-9, "{stats:?}");
     let min_change = change.iter().copied().fold(f64::INFINITY, f64::min);
     let below_tau_x = change
         .iter()

@@ -6,6 +6,7 @@ use anyhow::{Context, Result};
 use sandservo::controller::Params;
 use sandservo::scenes::{MAX_SCENE_FILE_BYTES, read_text_capped};
 
+pub mod dataset;
 pub mod realism;
 pub mod render;
 pub mod run;

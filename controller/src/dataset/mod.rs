@@ -4,5 +4,7 @@
 //! - [`triplets`]: `U_push_contours_V3.txt` (one line per triplet: the contour before and after
 //!   the push, `N` points each, as `4N` whitespace-separated numbers) and `Y_push_V3.txt` (one
 //!   line per triplet: the push's start and end pixels `u_S v_S u_E v_E`).
+//! - [`stats`]: the dataset's `μ(d)`, `μ(Δv)` and shortest push.
 
+pub mod stats;
 pub mod triplets;
