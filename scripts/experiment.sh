@@ -8,7 +8,8 @@ source scripts/setup.sh
 cargo build --release --locked --bin sandservo
 bin="$CARGO_TARGET_DIR/release/sandservo"
 out="${1:-runs/push_c_letter}"
-"$bin" run scenes/letters/push_c_letter.toml --out "$out"
+# The script's own report folder: a rerun replaces the earlier run whole (never mixes them).
+"$bin" run scenes/letters/push_c_letter.toml --out "$out" --overwrite
 echo
 echo "report: $out/summary.json (e_k, actions, termination), $out/truth.json (ground truth),"
 echo "        $out/iter_XXX.png (I_k), $out/desired.png (I*), $out/events.jsonl"
