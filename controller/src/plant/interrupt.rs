@@ -77,9 +77,10 @@ impl<P: Plant> Interruptible<P> {
             return Ok(());
         };
         if !self.stopped {
-            self.stopped = true;
-            // The zero command first; a failing stop is reported, not hidden.
+            // The zero command first; a failing stop is reported, not hidden, and retried on
+            // the next call.
             self.plant.stop()?;
+            self.stopped = true;
         }
         Err(PlantError::Interrupted { reason })
     }
