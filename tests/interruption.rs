@@ -15,19 +15,25 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// `sandservo run push_small` under the budget rule for `max_iters` pushes into `out`.
+fn run_command(out: &Path, max_iters: u32, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sandservo"));
+    cmd.args([
+        "run",
+        "push_small",
+        "--termination",
+        "budget",
+        "--max-iters",
+    ])
+    .arg(max_iters.to_string())
+    .args(extra)
+    .arg("--out")
+    .arg(out);
+    cmd
+}
+
 fn start_run(out: &Path, extra: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_sandservo"))
-        .args([
-            "run",
-            "push_small",
-            "--termination",
-            "budget",
-            "--max-iters",
-            "30",
-        ])
-        .args(extra)
-        .arg("--out")
-        .arg(out)
+    run_command(out, 30, extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -173,18 +179,7 @@ fn resume_keeps_a_finished_run_and_does_nothing() {
     let test = "resume_keeps_a_finished_run_and_does_nothing";
     let out = scratch("resume");
     let run = |extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_sandservo"))
-            .args([
-                "run",
-                "push_small",
-                "--termination",
-                "budget",
-                "--max-iters",
-                "1",
-            ])
-            .args(extra)
-            .arg("--out")
-            .arg(&out)
+        run_command(&out, 1, extra)
             .output()
             .expect("sandservo runs")
     };

@@ -232,6 +232,28 @@ impl InitialSand {
             | InitialSand::Loose { region, .. } => *region,
         }
     }
+
+    /// The nominal top of the sand, metres: the bed's height, the highest pile (or the base
+    /// layer), or loose sand's mean height plus its roughness (its bumps have amplitudes below
+    /// one; where a few overlap the sand can rise somewhat higher).
+    pub fn top_height_m(&self) -> f64 {
+        match self {
+            InitialSand::FlatBed { height_m, .. } => *height_m,
+            InitialSand::Piles {
+                base_height_m,
+                piles,
+                ..
+            } => piles
+                .iter()
+                .map(|p| p.height_m)
+                .fold(*base_height_m, f64::max),
+            InitialSand::Loose {
+                mean_height_m,
+                roughness_m,
+                ..
+            } => mean_height_m + roughness_m.abs(),
+        }
+    }
 }
 
 /// One open-loop action of a scripted target sequence, in world metres (applied with ground

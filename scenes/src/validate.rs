@@ -282,22 +282,7 @@ impl Scene {
                 c.non_negative("initial.roughness_m", *roughness_m)?;
             }
         }
-        let top = match &self.initial {
-            InitialSand::FlatBed { height_m, .. } => *height_m,
-            InitialSand::Piles {
-                base_height_m,
-                piles,
-                ..
-            } => piles
-                .iter()
-                .map(|p| p.height_m)
-                .fold(*base_height_m, f64::max),
-            InitialSand::Loose {
-                mean_height_m,
-                roughness_m,
-                ..
-            } => mean_height_m + roughness_m,
-        };
+        let top = self.initial.top_height_m();
         if top > sb.wall_height_m * 1.5 {
             return Err(c.fail(
                 "initial",

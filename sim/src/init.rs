@@ -39,22 +39,10 @@ pub fn estimated_grain_count(initial: &InitialSand, radius_m: f64, inner_size_m:
     let width = |lo: f64, hi: f64, half: f64| (hi.min(half) - lo.max(-half)).max(0.0);
     let wx = width(region.x_m[0], region.x_m[1], inner_size_m[0] / 2.0);
     let wy = width(region.y_m[0], region.y_m[1], inner_size_m[1] / 2.0);
+    // Loose sand's bumps can overlap above its nominal top: allow for three of them.
     let top_m = match initial {
-        InitialSand::FlatBed { height_m, .. } => *height_m,
-        InitialSand::Piles {
-            base_height_m,
-            piles,
-            ..
-        } => piles
-            .iter()
-            .map(|p| p.height_m)
-            .fold(*base_height_m, f64::max),
-        // The bumps are Gaussians of amplitude below one; a few may overlap.
-        InitialSand::Loose {
-            mean_height_m,
-            roughness_m,
-            ..
-        } => mean_height_m + 3.0 * roughness_m.abs(),
+        InitialSand::Loose { roughness_m, .. } => initial.top_height_m() + 2.0 * roughness_m.abs(),
+        _ => initial.top_height_m(),
     };
     let spacing = SPACING_RADII * r;
     let columns = (wx / spacing + 2.0) * (wy / spacing + 2.0);
