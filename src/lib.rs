@@ -4,12 +4,18 @@
 //! - [`scenes`]: experiments as data.
 //! - [`sim`]: the kinetic-sand simulator and the top-down camera.
 //! - [`controller`]: the paper's controller.
+//! - [`learn`]: the learned push strategy's network and its training.
+//! - [`demos`]: synthetic push demonstrations recorded in the simulator.
+//! - [`models`]: the shipped default push model.
 //! - [`realism`]: how close the simulated camera is to the real one.
 //! - [`truth`]: ground truth measured beside a closed-loop run.
 
 pub use sandservo_controller as controller;
+pub use sandservo_learn as learn;
 pub use sandservo_scenes as scenes;
 pub use sandservo_sim as sim;
 
+pub mod demos;
+pub mod models;
 pub mod realism;
 pub mod truth;

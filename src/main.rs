@@ -28,6 +28,10 @@ enum Command {
     Realism(cli::realism::Args),
     /// The push dataset: its statistics.
     Dataset(cli::dataset::Args),
+    /// Train the learned push strategy's network on push datasets.
+    Train(cli::train::Args),
+    /// Synthetic demonstrations: record them in the simulator, extract push triplets.
+    Demos(cli::demos::Args),
 }
 
 fn main() -> Result<()> {
@@ -39,5 +43,7 @@ fn main() -> Result<()> {
         Command::Run(args) => cli::run::run(&args),
         Command::Realism(args) => cli::realism::run(&args),
         Command::Dataset(args) => cli::dataset::run(&args),
+        Command::Train(args) => cli::train::run(&args),
+        Command::Demos(args) => cli::demos::run(&args),
     }
 }

@@ -117,9 +117,23 @@ fn flags_get_the_checks_of_the_fields_they_override() {
         &["run", "push_small", "--alpha", "NaN", "--out", &out],
         &["protocol.alpha"],
     );
+    // A model file that is not one (the shipped default needs no flag).
+    let model = dir.join("junk.safetensors");
+    std::fs::write(&model, b"not safetensors").expect("junk");
+    std::fs::write(dir.join("junk.json"), b"{\"format\": 7}").expect("junk");
+    let model = model.to_string_lossy().into_owned();
     refused(
-        &["run", "push_small", "--strategy", "learned", "--out", &out],
-        &["model"],
+        &[
+            "run",
+            "push_small",
+            "--strategy",
+            "learned",
+            "--model",
+            &model,
+            "--out",
+            &out,
+        ],
+        &["--model", "junk.json", "not a model description"],
     );
     assert!(!Path::new(&out).exists(), "no empty folder left");
     refused(

@@ -128,3 +128,107 @@ fn dataset_stats_reproduce_the_papers_figures_and_name_bad_lines() {
         "{test}: mu(dv) {dv:.1} px, paper 100"
     );
 }
+
+#[test]
+fn train_writes_a_model_and_its_json_last_line_and_names_bad_data() {
+    let test = "train_writes_a_model_and_its_json_last_line_and_names_bad_data";
+    let dir = std::env::temp_dir().join(format!("sandservo-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    // 60 consistent triplets: the push goes from contour sample 4 to the shifted sample 4.
+    let (mut u, mut y) = (String::new(), String::new());
+    for i in 0..60 {
+        let shift = 10 + i % 30;
+        let before: Vec<[i32; 2]> = (0..10).map(|j| [300 + i % 7, 100 + 10 * j]).collect();
+        let row: Vec<String> = before
+            .iter()
+            .chain(
+                &before
+                    .iter()
+                    .map(|p| [p[0] - shift, p[1]])
+                    .collect::<Vec<_>>(),
+            )
+            .flat_map(|p| [p[0].to_string(), p[1].to_string()])
+            .collect();
+        u.push_str(&format!("{}\n", row.join("\t")));
+        y.push_str(&format!(
+            "{}\t{}\t{}\t{}\n",
+            before[4][0] + 20,
+            before[4][1],
+            before[4][0] - shift,
+            before[4][1]
+        ));
+    }
+    std::fs::write(dir.join("U_push_contours_V3.txt"), &u).expect("U");
+    std::fs::write(dir.join("Y_push_V3.txt"), &y).expect("Y");
+    let model = dir.join("m.safetensors");
+    let args = [
+        "train",
+        "--data",
+        dir.to_str().expect("utf-8"),
+        "--out",
+        model.to_str().expect("utf-8"),
+        "--epochs",
+        "40",
+        "--quiet",
+    ];
+    let out = sandservo(&args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{test}: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let last = stdout.lines().last().expect("output");
+    let json: serde_json::Value = serde_json::from_str(last).expect("last line is JSON");
+    for key in ["u_s", "v_s", "u_e", "v_e"] {
+        assert!(json["mae_px"][key].is_number(), "{test}: {last}");
+    }
+    assert_eq!(json["samples"]["train"], 48, "{test}: {last}");
+    assert_eq!(json["epochs"], 40, "{test}: {last}");
+    assert!(model.exists() && dir.join("m.json").exists());
+    // A second run without --overwrite is refused.
+    let again = sandservo(&args);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--overwrite"));
+
+    // A malformed push line is named.
+    std::fs::write(dir.join("Y_push_V3.txt"), y.replacen('\t', "\tx", 1)).expect("Y");
+    let out = sandservo(&[
+        "train",
+        "--data",
+        dir.to_str().expect("utf-8"),
+        "--out",
+        dir.join("n.safetensors").to_str().expect("utf-8"),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{test}: malformed data accepted");
+    assert!(stderr.contains("Y_push_V3.txt, line 1"), "{test}: {stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_missing_model_is_refused_before_any_sand_is_built() {
+    let out_dir = std::env::temp_dir().join(format!("sandservo-nomodel-{}", std::process::id()));
+    let out = sandservo(&[
+        "run",
+        "push_small",
+        "--strategy",
+        "learned",
+        "--model",
+        "/nonexistent/push.safetensors",
+        "--out",
+        out_dir.to_str().expect("utf-8"),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("/nonexistent/push.json") && stderr.contains("--model"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("building scene"),
+        "sand was built: {stderr}"
+    );
+    assert!(!out_dir.exists(), "an output folder was left behind");
+}

@@ -232,3 +232,44 @@ fn same_seed_gives_the_same_actions_and_errors() {
         serde_json::to_string(&b.actions).expect("json")
     );
 }
+
+#[test]
+fn the_learned_strategy_with_the_shipped_model_pushes_into_the_sand() {
+    let scene = Scene::builtin("push_small").expect("built in");
+    let options = RunOptions {
+        strategy: Some(sandservo::scenes::PushStrategy::Learned),
+        max_iterations: Some(2),
+        termination: Some(TerminationRule::Budget),
+        seed: Some(3),
+        ..RunOptions::default()
+    };
+    let Some(prepared) = prepare(&scene) else {
+        return;
+    };
+    let (mut plant, desired) =
+        SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
+    let model = sandservo::models::default_push_model().expect("the shipped model loads");
+    let mut shaper = Shaper::from_scene(&scene, Params::default(), &options)
+        .expect("controller")
+        .with_push_model(Box::new(model));
+    let mut recorder = MemoryRecorder::default();
+    let summary = shaper
+        .run(&mut plant, &desired, &mut recorder)
+        .expect("run");
+    assert_eq!(summary.actions.len(), 2, "{:?}", summary.termination);
+    for a in &summary.actions {
+        let &Action::Push {
+            start_px, end_px, ..
+        } = &a.action
+        else {
+            panic!("a tap from the push strategy: {a:?}");
+        };
+        // push_small's sand lies left of the floor where the tool waits: the model, trained
+        // on demonstrations that push into the sand from the tool's side, pushes toward -u.
+        assert!(
+            end_px[0] < start_px[0] - 5.0,
+            "push {start_px:?} -> {end_px:?} does not go into the sand"
+        );
+        assert!(start_px.iter().chain(&end_px).all(|x| x.is_finite()));
+    }
+}

@@ -48,6 +48,7 @@ impl Params {
         };
         self.segmentation.sand.validate("segmentation.sand")?;
         self.segmentation.tool.validate("segmentation.tool")?;
+        self.segmentation.floor.validate("segmentation.floor")?;
         if !(2..=MAX_CONTOUR_SAMPLES).contains(&self.contour.samples) {
             return bad(
                 "contour.samples",
@@ -94,6 +95,11 @@ impl Params {
         check_positive(
             "push.contour_change_threshold_px",
             self.push.contour_change_threshold_px,
+            true,
+        )?;
+        check_positive(
+            "push.stopped_speed_px_per_image",
+            self.push.stopped_speed_px_per_image,
             true,
         )?;
         if !(2..=256).contains(&self.error.bins) {
@@ -193,6 +199,10 @@ pub struct SegmentationParams {
     /// The blue tool tip: H ~100, S ~255, V ~190 on the real images; the dark-blue floor
     /// (same hue, S ~145, V ~52) is kept out by the saturation and value bounds.
     pub tool: HsvRange,
+    /// The sandbox floor and walls (dark blue: H ~99, S ~145, V ~52 on the real images). Only
+    /// the triplet extraction uses it: what is neither sand nor floor (the tool, the arm, a
+    /// glove) covers the sand, and contour points along it are dropped.
+    pub floor: HsvRange,
     /// Side of the elliptic kernel of the morphological opening then closing of the sand mask,
     /// px (removes crumbs on the floor and fills the texture's dark cracks). 0 disables it.
     pub sand_kernel_px: u32,
@@ -221,6 +231,14 @@ impl Default for SegmentationParams {
                 v_min: 100,
                 v_max: 255,
             },
+            floor: HsvRange {
+                h_min: 80,
+                h_max: 120,
+                s_min: 60,
+                s_max: 255,
+                v_min: 0,
+                v_max: 120,
+            },
             sand_kernel_px: 5,
             tool_kernel_px: 3,
             min_tool_area_px: 200,
@@ -239,6 +257,10 @@ pub struct ContourParams {
     /// sand/floor boundary: `findContours` also follows the border where sand is cut by it.
     /// 1 drops exactly the border rows and columns. The testbed's choice.
     pub border_margin_px: u32,
+    /// In recordings with the tool in view (triplet extraction), contour points within this
+    /// many pixels of what covers the sand (the tool, its shaft; `segmentation.floor`) are
+    /// dropped: there the mask's edge is the cover's outline. The testbed's choice.
+    pub cover_margin_px: u32,
 }
 
 impl Default for ContourParams {
@@ -246,6 +268,7 @@ impl Default for ContourParams {
         Self {
             samples: 10,
             border_margin_px: 1,
+            cover_margin_px: 4,
         }
     }
 }
@@ -306,6 +329,9 @@ pub struct PushParams {
     pub tool_motion_threshold_px: f64,
     /// `τ_x`: a triplet needs the contour to change by more than this, 3 px (eq. 11).
     pub contour_change_threshold_px: f64,
+    /// Triplet extraction: the tool has stopped below this smoothed speed, 1 px per image
+    /// (Sect. 5.4.1 step 4); such images are breakpoints and are dropped.
+    pub stopped_speed_px_per_image: f64,
     /// How the samples of two contours are paired before `d`, interpolation and the push
     /// strategies.
     pub matching: ContourMatching,
@@ -332,6 +358,7 @@ impl Default for PushParams {
             mean_height_px: 100.0,
             tool_motion_threshold_px: 5.0,
             contour_change_threshold_px: 3.0,
+            stopped_speed_px_per_image: 1.0,
             matching: ContourMatching::Assignment,
         }
     }

@@ -50,7 +50,6 @@ pub fn move_to(
     let dt = world.config().dt_s;
     let start = world.time_s();
     let yaw = world.base_yaw_rad();
-    let (c, s) = (yaw.cos(), yaw.sin());
     loop {
         let p = world.tool_state().position_m;
         let e = [target_m[0] - p[0], target_m[1] - p[1], target_m[2] - p[2]];
@@ -75,13 +74,7 @@ pub fn move_to(
             (0.0, 0.0)
         };
         let vz = (e[2] / dt).clamp(-speed_z_m_per_s, speed_z_m_per_s);
-        // World to base frame.
-        world.set_command(ToolCommand {
-            vx_m_per_s: c * wx + s * wy,
-            vy_m_per_s: -s * wx + c * wy,
-            vz_m_per_s: vz,
-            wz_rad_per_s: 0.0,
-        })?;
+        world.set_command(ToolCommand::from_world(wx, wy, vz, yaw))?;
         world.step();
     }
 }

@@ -101,6 +101,23 @@ impl ToolCommand {
         wz_rad_per_s: 0.0,
     };
 
+    /// The command that moves the tool at `(wx, wy, vz)` in the world (m/s, no yaw rate) for
+    /// a robot base turned by `base_yaw_rad` about `z`.
+    pub fn from_world(
+        wx_m_per_s: f64,
+        wy_m_per_s: f64,
+        vz_m_per_s: f64,
+        base_yaw_rad: f64,
+    ) -> Self {
+        let (c, s) = (base_yaw_rad.cos(), base_yaw_rad.sin());
+        ToolCommand {
+            vx_m_per_s: c * wx_m_per_s + s * wy_m_per_s,
+            vy_m_per_s: -s * wx_m_per_s + c * wy_m_per_s,
+            vz_m_per_s,
+            wz_rad_per_s: 0.0,
+        }
+    }
+
     /// Rejects non-finite components, naming the first one.
     pub fn check_finite(&self) -> Result<(), SimError> {
         let c = [

@@ -7,10 +7,12 @@ use sandservo::controller::Params;
 use sandservo::scenes::{MAX_SCENE_FILE_BYTES, read_text_capped};
 
 pub mod dataset;
+pub mod demos;
 pub mod realism;
 pub mod render;
 pub mod run;
 pub mod scenes;
+pub mod train;
 pub mod vision;
 
 /// The controller parameters of `--params FILE` (JSON, any subset of `Params`; at most

@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use sandservo::controller::dataset::collect::{CollectTarget, Collecting};
 use sandservo::controller::plant::interrupt::{Interruptible, StopRequest};
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::policy::Orientation;
@@ -13,6 +14,7 @@ use sandservo::controller::shaping::{
 use sandservo::controller::shaping::{
     ExistingOutput, OutputFolder, prepare_output_folder, write_atomic,
 };
+use sandservo::controller::vision::{Vision, Workspace};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
 use sandservo::sim::SimConfig;
 use sandservo::sim::render::{CameraEffects, RenderConfig};
@@ -82,6 +84,15 @@ pub struct Args {
     /// Controller parameters as JSON (any subset of `Params`).
     #[arg(long, value_name = "FILE")]
     pub params: Option<PathBuf>,
+    /// The learned strategy's network (`MODEL.safetensors` with `MODEL.json` beside it;
+    /// default: the shipped model, trained on synthetic demonstrations). Loaded and checked
+    /// before any sand is built.
+    #[arg(long, value_name = "MODEL.safetensors")]
+    pub model: Option<PathBuf>,
+    /// Self-learning: append the push triplets of this run's own frames (the paper's
+    /// extraction, on the frames taken while the tool is low) to this dataset folder.
+    #[arg(long, value_name = "DATASET")]
+    pub collect: Option<PathBuf>,
     /// Output folder (default `runs/SCENE-sSEED`, the scene name sanitised). A folder that
     /// already holds files is refused unless `--overwrite` or `--resume`.
     #[arg(long)]
@@ -217,6 +228,7 @@ pub fn run(args: &Args) -> Result<()> {
         .validate(std::path::Path::new(&format!("--flags for {}", args.scene)))
         .context("run flags")?;
     let params = super::read_params(args.params.as_deref())?;
+    let params_samples = params.contour.samples;
     // One experiment per core: OpenCV on the calling thread.
     set_opencv_threads(1)?;
     let options = RunOptions {
@@ -232,9 +244,41 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let stop = StopRequest::new();
     let immediate_exit = install_signal_handlers(&stop)?;
+    let collect = match &args.collect {
+        Some(dir) => Some(CollectTarget {
+            vision: Vision::new(
+                params.clone(),
+                Workspace::polygon(scene.workspace_px.clone()).context("workspace")?,
+            )
+            .context("--collect")?,
+            dataset: dir.clone(),
+            label_below_m: 0.5 * (scene.robot.push_height_m + scene.robot.travel_height_m),
+        }),
+        None => None,
+    };
     let mut shaper = Shaper::from_scene(&scene, params, &options)
         .with_context(|| format!("controller for scene `{}`", scene.name))?
         .with_stop_request(stop.clone());
+    // The learned strategy's network: --model, or the shipped one when the run needs it.
+    if args.model.is_some() || shaper.config().strategy == PushStrategy::Learned {
+        let model = sandservo::models::push_model(args.model.as_deref()).with_context(|| {
+            match &args.model {
+                Some(m) => format!("--model {}", m.display()),
+                None => format!(
+                    "the default model {}",
+                    sandservo::models::DEFAULT_MODEL_PATH
+                ),
+            }
+        })?;
+        if model.contour_samples() != params_samples {
+            bail!(
+                "the model takes contours of N = {} samples, the params' contour.samples is {}",
+                model.contour_samples(),
+                params_samples
+            );
+        }
+        shaper = shaper.with_push_model(Box::new(model));
+    }
     // Everything that does not need the sand is checked before the sand is built.
     shaper
         .check_ready()
@@ -278,9 +322,12 @@ pub fn run(args: &Args) -> Result<()> {
     let grains = prepared.world.grain_count();
     let (plant, desired) = SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())
         .context("simulated plant")?;
-    let mut plant = Interruptible::new(TruthProbe::new(plant, desired_truth), stop.clone());
+    let mut plant = Interruptible::new(
+        Collecting::new(TruthProbe::new(plant, desired_truth), collect),
+        stop.clone(),
+    );
     let setup_wall_secs = t0.elapsed().as_secs_f64();
-    let iou_initial = plant.inner().iou_now();
+    let iou_initial = plant.inner().inner().iou_now();
     if let Some(signal) = stop.requested() {
         // Stopped during the set-up: nothing was written.
         eprintln!("interrupted (signal {signal}) during the set-up: nothing written");
@@ -305,7 +352,15 @@ pub fn run(args: &Args) -> Result<()> {
         .run(&mut plant, &desired, &mut recorder)
         .context("shaping run")?;
 
-    let plant = plant.into_inner();
+    let collecting = plant.into_inner();
+    if let Some(dir) = &args.collect {
+        println!(
+            "collected {} triplets into {}",
+            collecting.triplets(),
+            dir.display()
+        );
+    }
+    let plant = collecting.into_inner();
     let times = plant.plant().times();
     let truth = Truth {
         iou_initial,

@@ -6,5 +6,7 @@
 //!   line per triplet: the push's start and end pixels `u_S v_S u_E v_E`).
 //! - [`stats`]: the dataset's `μ(d)`, `μ(Δv)` and shortest push.
 
+pub mod collect;
+pub mod extract;
 pub mod stats;
 pub mod triplets;

@@ -122,9 +122,124 @@ pub fn read_actions(path: &Path) -> Result<Vec<[f64; 4]>, DatasetError> {
     parse_lines(&text, &path.display().to_string(), parse_action_line)
 }
 
+/// The contour file of a dataset folder (the paper's name).
+pub const CONTOURS_FILE: &str = "U_push_contours_V3.txt";
+
+/// The push file of a dataset folder (the paper's name).
+pub const ACTIONS_FILE: &str = "Y_push_V3.txt";
+
+/// A dataset folder's triplets: contour pairs (before, after) and the pushes, line by line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Triplets {
+    /// Per triplet the contour before and after the push.
+    pub pairs: Vec<(Contour, Contour)>,
+    /// Per triplet `[u_S, v_S, u_E, v_E]`, px.
+    pub actions: Vec<[f64; 4]>,
+}
+
+/// Reads a dataset folder ([`CONTOURS_FILE`] and [`ACTIONS_FILE`], `n` points per contour);
+/// the two files must have as many lines.
+pub fn read_dir(dir: &Path, n: usize) -> Result<Triplets, DatasetError> {
+    let pairs = read_contours(&dir.join(CONTOURS_FILE), n)?;
+    let actions_path = dir.join(ACTIONS_FILE);
+    let actions = read_actions(&actions_path)?;
+    if actions.len() != pairs.len() {
+        return Err(DatasetError::Read {
+            file: actions_path.display().to_string(),
+            message: format!(
+                "{} pushes for the {} contour pairs of {CONTOURS_FILE} (one line each)",
+                actions.len(),
+                pairs.len()
+            ),
+        });
+    }
+    Ok(Triplets { pairs, actions })
+}
+
+/// A coordinate as the files hold it: an integer when it is one (the human data's pixels),
+/// else the shortest decimal that reads back exactly.
+fn format_coordinate(x: f64) -> String {
+    if x.fract() == 0.0 && x.abs() < 1e15 {
+        format!("{}", x as i64)
+    } else {
+        format!("{x}")
+    }
+}
+
+/// The lines of triplets in the dataset format (tab-separated): `(contours, actions)`.
+pub fn format_triplets(t: &Triplets) -> (String, String) {
+    let mut contours = String::new();
+    let mut actions = String::new();
+    for ((before, after), action) in t.pairs.iter().zip(&t.actions) {
+        let row: Vec<String> = before
+            .points_px
+            .iter()
+            .chain(&after.points_px)
+            .flatten()
+            .map(|&x| format_coordinate(x))
+            .collect();
+        contours.push_str(&row.join("\t"));
+        contours.push('\n');
+        let row: Vec<String> = action.iter().map(|&x| format_coordinate(x)).collect();
+        actions.push_str(&row.join("\t"));
+        actions.push('\n');
+    }
+    (contours, actions)
+}
+
+/// Appends triplets to a dataset folder (created if missing): both files grow by the same
+/// lines, so the folder stays a valid dataset.
+pub fn append_dir(dir: &Path, t: &Triplets) -> Result<(), DatasetError> {
+    use std::io::Write;
+    let io = |path: &Path, e: std::io::Error| DatasetError::Read {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let (contours, actions) = format_triplets(t);
+    for (name, text) in [(CONTOURS_FILE, contours), (ACTIONS_FILE, actions)] {
+        let path = dir.join(name);
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| io(&path, e))?;
+        f.write_all(text.as_bytes()).map_err(|e| io(&path, e))?;
+        f.sync_all().map_err(|e| io(&path, e))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn written_triplets_read_back_exactly_and_append() {
+        let c = |k: f64| {
+            Contour::new(
+                (0..3)
+                    .map(|i| [100.0 + k, 10.5 * f64::from(i) + k / 3.0])
+                    .collect(),
+            )
+        };
+        let t = Triplets {
+            pairs: vec![(c(0.0), c(1.0)), (c(2.0), c(3.0))],
+            actions: vec![[1.0, 2.0, 3.25, 4.0], [5.0, 6.0, 7.0, 8.1]],
+        };
+        let dir = std::env::temp_dir().join(format!("sandservo-triplets-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        append_dir(&dir, &t).expect("writes");
+        append_dir(&dir, &t).expect("appends");
+        let back = read_dir(&dir, 3).expect("reads");
+        assert_eq!(back.actions.len(), 4);
+        assert_eq!(&back.actions[..2], &t.actions[..]);
+        assert_eq!(back.pairs[3], t.pairs[1]);
+        // Integers are written as integers, like the human data.
+        let text = std::fs::read_to_string(dir.join(ACTIONS_FILE)).expect("text");
+        assert!(text.starts_with("1\t2\t3.25\t4\n"), "{text}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn lines_parse_or_name_the_token() {

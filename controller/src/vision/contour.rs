@@ -223,7 +223,30 @@ pub fn boundary(
     let (w, h) = (sand_mask.width(), sand_mask.height());
     let mat = cv::gray_mat("sand mask", sand_mask)?;
     roi.check_inside(w, h)?;
-    boundary_in_mat(&mat, roi, workspace, border_margin_px)
+    boundary_in_mat(&mat, roi, workspace, border_margin_px, None)
+}
+
+/// [`boundary`] without the points where `hidden` (same size as the mask) is non-zero: where
+/// something (the tool) covers the sand, the edge of the sand mask is the edge of the cover,
+/// not a sand/floor boundary.
+pub fn boundary_unhidden(
+    sand_mask: &GrayImage,
+    hidden: &GrayImage,
+    roi: Roi,
+    workspace: &Workspace,
+    border_margin_px: u32,
+) -> Result<Boundary> {
+    let (w, h) = (sand_mask.width(), sand_mask.height());
+    if hidden.dimensions() != (w, h) {
+        return Err(ControllerError::SizeMismatch {
+            what: "hidden mask",
+            current_px: [w, h],
+            desired_px: [hidden.width(), hidden.height()],
+        });
+    }
+    let mat = cv::gray_mat("sand mask", sand_mask)?;
+    roi.check_inside(w, h)?;
+    boundary_in_mat(&mat, roi, workspace, border_margin_px, Some(hidden))
 }
 
 pub(crate) fn boundary_in_mat(
@@ -231,6 +254,7 @@ pub(crate) fn boundary_in_mat(
     roi: Roi,
     workspace: &Workspace,
     border_margin_px: u32,
+    hidden: Option<&GrayImage>,
 ) -> Result<Boundary> {
     let crop = Mat::roi(sand_mask, roi.rect())?;
     if core::count_non_zero(&crop)? == 0 {
@@ -259,7 +283,15 @@ pub(crate) fn boundary_in_mat(
     let keep = |p: &Point| {
         let (x, y) = (i64::from(p.x), i64::from(p.y));
         let inner = x >= m && y >= m && x < rw - m && y < rh - m;
-        inner && workspace.contains([(x + u0) as f64, (y + v0) as f64])
+        let (gu, gv) = (x + u0, y + v0);
+        let covered = hidden.is_some_and(|h| {
+            u32::try_from(gu)
+                .ok()
+                .zip(u32::try_from(gv).ok())
+                .and_then(|(u, v)| h.get_pixel_checked(u, v))
+                .is_some_and(|p| p[0] > 0)
+        });
+        inner && !covered && workspace.contains([gu as f64, gv as f64])
     };
     for &(_, _, i) in &order {
         let chain: Vec<Point> = contours.get(i)?.to_vec();

@@ -97,6 +97,9 @@ pub struct Vision {
     workspace: WorkspaceCache,
 }
 
+/// Side of the opening that keeps the sand/floor rim out of the cover mask, px.
+const COVER_OPEN_PX: u32 = 5;
+
 impl Vision {
     /// A pipeline with these parameters (validated) and workspace.
     pub fn new(params: Params, workspace: Workspace) -> Result<Self> {
@@ -156,6 +159,35 @@ impl Vision {
         )
     }
 
+    /// `x^P` of an image with the tool in view (a recording, Sect. 5.4.1 step 5): the outer
+    /// contour inside `roi` without the points along whatever covers the sand (neither sand
+    /// nor floor: the tool, its shaft, a hand; grown by `contour.cover_margin_px`), where the
+    /// mask's edge is the cover's outline, sampled to `N` points. `frame` is `image`'s.
+    pub fn push_feature_uncovered(
+        &self,
+        image: &RgbImage,
+        frame: &Frame,
+        roi: Roi,
+    ) -> Result<Contour> {
+        roi.check_inside(frame.width_px(), frame.height_px())?;
+        let p = &self.params;
+        let cover = segment::cover_mask(
+            image,
+            &frame.sand_mask,
+            &p.segmentation,
+            COVER_OPEN_PX,
+            2 * p.contour.cover_margin_px + 1,
+        )?;
+        Ok(contour::boundary_unhidden(
+            &frame.sand_mask,
+            &cover,
+            roi,
+            self.workspace(),
+            p.contour.border_margin_px,
+        )?
+        .sample(p.contour.samples))
+    }
+
     /// `x^P`: the outer contour inside `roi`, sampled to `N` points, sorted by `v`.
     pub fn push_feature(&self, frame: &Frame, roi: Roi) -> Result<Contour> {
         Ok(self
@@ -167,6 +199,23 @@ impl Vision {
     /// `|I_k - I*|` is large, away from the tool and inside the workspace, padded by
     /// `roi.padding_px`. `None` when nothing changed.
     pub fn identify_roi(&self, current: &Frame, desired: &Frame) -> Result<Option<Roi>> {
+        self.roi_of_change(current, desired, true)
+    }
+
+    /// The ROI of a motion in a recording (Sect. 5.4.1 step 5): the same blob of
+    /// `|I_in - I_fin|`, but the tool is not masked out. Between the first and last image of
+    /// a push the tool's own path is where the sand changed, and masking the tool where it
+    /// ends would cut the change in two.
+    pub fn identify_motion_roi(&self, first: &Frame, last: &Frame) -> Result<Option<Roi>> {
+        self.roi_of_change(first, last, false)
+    }
+
+    fn roi_of_change(
+        &self,
+        current: &Frame,
+        desired: &Frame,
+        exclude_tool: bool,
+    ) -> Result<Option<Roi>> {
         check_sizes("ROI identification", current, desired)?;
         let p = &self.params.roi;
         let cg = cv::gray_mat("current", &current.grey)?;
@@ -174,6 +223,7 @@ impl Vision {
         let (w, h) = (current.width_px(), current.height_px());
         let exclude: Vec<Roi> = [current.tool(), desired.tool()]
             .into_iter()
+            .filter(|_| exclude_tool)
             .filter_map(|t| t.blob())
             .map(|b| b.bbox.padded(p.tool_exclusion_px, w, h))
             .filter(|r| r.width_px > 0 && r.height_px > 0)

@@ -90,3 +90,26 @@ pub fn mask_fraction(mask: &GrayImage) -> f64 {
     }
     mask.as_raw().iter().filter(|&&b| b != 0).count() as f64 / n as f64
 }
+
+/// What covers the sand in an image with the tool in view: pixels that are neither sand
+/// (`sand`, the frame's mask) nor floor, opened by a square of `open_px` (the anti-aliased
+/// rim between sand and floor is neither, but only a pixel or two wide) and grown by a square
+/// of `grow_px`.
+pub(crate) fn cover_mask(
+    img: &RgbImage,
+    sand: &GrayImage,
+    p: &SegmentationParams,
+    open_px: u32,
+    grow_px: u32,
+) -> Result<GrayImage> {
+    let hsv = hsv(img)?;
+    let floor = in_range(&hsv, &p.floor)?;
+    let sand = cv::gray_mat("sand mask", sand)?;
+    let mut either = Mat::default();
+    core::bitwise_or_def(&sand, &floor, &mut either)?;
+    let mut neither = Mat::default();
+    core::bitwise_not_def(&either, &mut neither)?;
+    let opened = cv::morph(&neither, imgproc::MORPH_OPEN, Kernel::Rect, open_px)?;
+    let grown = cv::morph(&opened, imgproc::MORPH_DILATE, Kernel::Rect, grow_px)?;
+    cv::to_gray_image(&grown)
+}

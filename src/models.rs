@@ -1,0 +1,32 @@
+//! The push model shipped with the project: trained on synthetic demonstrations (the human
+//! data cannot be shipped), reproduced by `scripts/train_default_model.sh`, embedded in the
+//! binary so that `run --strategy learned` works from any folder.
+
+use std::path::Path;
+
+use sandservo_learn::model_file::{self, ModelMeta};
+use sandservo_learn::{LearnError, PushNet};
+
+/// Where the default model lives in the repository.
+pub const DEFAULT_MODEL_PATH: &str = "models/push_default.safetensors";
+
+const WEIGHTS: &[u8] = include_bytes!("../models/push_default.safetensors");
+const META: &str = include_str!("../models/push_default.json");
+
+/// The default push model, checked as a model file is.
+pub fn default_push_model() -> Result<PushNet, LearnError> {
+    let what = Path::new(DEFAULT_MODEL_PATH);
+    let meta: ModelMeta = serde_json::from_str(META).map_err(|e| LearnError::ModelFile {
+        file: model_file::meta_path(what).display().to_string(),
+        message: format!("not a model description: {e}"),
+    })?;
+    model_file::from_parts(&meta, WEIGHTS, what)
+}
+
+/// `--model FILE` when given, else the default model.
+pub fn push_model(file: Option<&Path>) -> Result<PushNet, LearnError> {
+    match file {
+        Some(f) => model_file::load(f),
+        None => default_push_model(),
+    }
+}
