@@ -16,7 +16,8 @@ use serde::Serialize;
 
 use crate::dataset::triplets::Triplets;
 use crate::error::{ControllerError, Result};
-use crate::vision::{Roi, Vision, match_contours};
+use crate::policy::distance_px;
+use crate::vision::{Vision, match_contours};
 
 /// Images in order, read on demand.
 pub trait FrameSource {
@@ -202,10 +203,6 @@ pub fn motion_sets(track: &[TrackPoint], stopped_px: f64) -> Vec<Vec<usize>> {
     sets
 }
 
-fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
-}
-
 /// Runs the extraction on a sequence with the vision pipeline's parameters (`N`, `τ_u`, `τ_x`,
 /// the stop speed, segmentation and ROI). Images where the tool or the contour is not found
 /// are dropped, as in the paper. `labelled` keeps only the images labelled "pushing" (the
@@ -266,7 +263,7 @@ pub fn extract<S: FrameSource + ?Sized>(
                 for n in m + 1..samples.len() {
                     let (tm, xm) = &samples[m];
                     let (tn, xn) = &samples[n];
-                    if distance(*tm, *tn) <= p.tool_motion_threshold_px {
+                    if distance_px(*tm, *tn) <= p.tool_motion_threshold_px {
                         continue;
                     }
                     let matched = match_contours(xm, xn)?;
@@ -289,11 +286,6 @@ pub fn extract<S: FrameSource + ?Sized>(
         out.sets.push(report);
     }
     Ok(out)
-}
-
-/// The ROI of a set, for callers that keep [`MotionSet::roi_px`].
-pub fn roi_of(set: &MotionSet) -> Option<Roi> {
-    set.roi_px.map(|[u, v, w, h]| Roi::new(u, v, w, h))
 }
 
 #[cfg(test)]
