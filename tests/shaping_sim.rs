@@ -273,3 +273,65 @@ fn the_learned_strategy_with_the_shipped_model_pushes_into_the_sand() {
         assert!(start_px.iter().chain(&end_px).all(|x| x.is_finite()));
     }
 }
+
+/// A model that always starts its push at the image's right edge, on the contour's middle
+/// row, and ends it 40 px inside the sand: the far starts the shipped model predicts on the
+/// letters.
+struct EdgeStartModel;
+
+impl sandservo::controller::policy::PushModel for EdgeStartModel {
+    fn predict(
+        &self,
+        current: &[[f64; 2]],
+        _near: &[[f64; 2]],
+    ) -> sandservo::controller::error::Result<[f64; 4]> {
+        let mid = current[current.len() / 2];
+        Ok([634.0, mid[1], mid[0] - 40.0, mid[1]])
+    }
+}
+
+#[test]
+fn a_learned_push_from_the_image_edge_keeps_the_tool_in_view() {
+    // S at u = 634 puts the approach point B beyond the image's edge; clipped to the edge, the
+    // tool was lost there (the tip's visible part lags inward and the servo drives it out).
+    // Targets are kept servo.image_margin_px inside the image, so the push is made. push_c:
+    // its sandbox and workspace reach the image's edge.
+    let scene = Scene::builtin("push_c").expect("built in");
+    let options = RunOptions {
+        strategy: Some(sandservo::scenes::PushStrategy::Learned),
+        max_iterations: Some(1),
+        termination: Some(TerminationRule::Budget),
+        seed: Some(1),
+        ..RunOptions::default()
+    };
+    let Some(prepared) = prepare(&scene) else {
+        return;
+    };
+    let (mut plant, desired) =
+        SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
+    let params = Params::default();
+    let margin = params.servo.image_margin_px;
+    let mut shaper = Shaper::from_scene(&scene, params, &options)
+        .expect("controller")
+        .with_push_model(Box::new(EdgeStartModel));
+    let mut recorder = MemoryRecorder::default();
+    let summary = shaper
+        .run(&mut plant, &desired, &mut recorder)
+        .expect("run");
+    assert_eq!(
+        summary.actions.len(),
+        1,
+        "the push was not made: {:?}",
+        summary.termination
+    );
+    assert_ne!(summary.termination.rule, StopRule::Aborted);
+    let a = &summary.actions[0];
+    let Action::Push { start_px, .. } = a.action else {
+        panic!("not a push: {a:?}");
+    };
+    assert!(a.clipped, "the edge start is clipped: {a:?}");
+    assert!(
+        (start_px[0] - (639.0 - margin)).abs() < 1e-9,
+        "start {start_px:?} is not kept {margin} px inside the image"
+    );
+}

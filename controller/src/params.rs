@@ -514,6 +514,11 @@ pub struct ServoParams {
     /// Distance from `S` to the approach waypoint `B`, on `S`'s row, on the side away from the
     /// sand, px (at least half the tool's image plus a margin: the 30 x 40 px tool).
     pub approach_distance_px: f64,
+    /// Every pixel target (`S`, `E`, `B`, `T`) is kept this far inside the image, px: the tip
+    /// must stay wholly in view to be tracked. 24 px is half the diagonal of the tip's image
+    /// at pushing height (~37 x 31 px). A learned push starting at `u` ~ 620 put `B` on the
+    /// image's edge, and the tool was lost there (issue 13's self-learning runs).
+    pub image_margin_px: f64,
     /// Also servo `x, y` to the leg's pixel while lowering (at `B` before a push, onto `T`):
     /// the tool's image at travel height is magnified by perspective, so the pixel reached up
     /// there is off by up to ~20% of its distance to the principal point once the tool is down.
@@ -547,6 +552,7 @@ impl Default for ServoParams {
             push_height_m: 0.002,
             tap_height_m: 0.008,
             approach_distance_px: 40.0,
+            image_margin_px: 24.0,
             servo_xy_while_lowering: true,
             mounting: Mounting::paper(),
             yaw_offset_rad: 0.0,
@@ -594,6 +600,7 @@ impl ServoParams {
             ("servo.push_height_m", self.push_height_m),
             ("servo.tap_height_m", self.tap_height_m),
             ("servo.approach_distance_px", self.approach_distance_px),
+            ("servo.image_margin_px", self.image_margin_px),
         ] {
             check_positive(name, value, true)?;
         }

@@ -75,16 +75,22 @@ impl Action {
         }
     }
 
-    /// The action with each pixel outside the workspace (or the `size_px = [w, h]` image)
-    /// moved to the nearest reachable pixel ([`clip_point_px`]), and whether anything moved.
+    /// The action with each pixel outside the workspace (or the `size_px = [w, h]` image
+    /// shrunk by `margin_px` on every side) moved to the nearest reachable pixel
+    /// ([`clip_point_px`]), and whether anything moved.
     ///
     /// Actions are clipped rather than refused: the vision already keeps contours and tap
     /// cells inside the workspace, so only a learned push or a contour interpolated across a
     /// concave workspace can leave it, and the nearest reachable push is still a useful one.
     /// A non-finite action is refused (an error).
-    pub fn clipped(&self, workspace: &Workspace, size_px: [u32; 2]) -> Result<(Action, bool)> {
+    pub fn clipped(
+        &self,
+        workspace: &Workspace,
+        size_px: [u32; 2],
+        margin_px: f64,
+    ) -> Result<(Action, bool)> {
         self.check_finite()?;
-        let clip = |p: [f64; 2]| clip_point_px(p, workspace, size_px);
+        let clip = |p: [f64; 2]| clip_point_px(p, workspace, size_px, margin_px);
         let out = match *self {
             Action::Push {
                 start_px,
@@ -111,14 +117,33 @@ pub fn distance_px(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
-/// `p` clamped into the `size_px = [w, h]` image (`[0, w - 1] x [0, h - 1]`), then, if the
-/// workspace does not contain it, moved to the nearest point of the workspace polygon's edges.
-pub fn clip_point_px(p: [f64; 2], workspace: &Workspace, size_px: [u32; 2]) -> [f64; 2] {
-    let max = |n: u32| f64::from(n.max(1) - 1);
-    let p = [
-        p[0].clamp(0.0, max(size_px[0])),
-        p[1].clamp(0.0, max(size_px[1])),
-    ];
+/// `p` clamped into the `size_px = [w, h]` image shrunk by `margin_px` on every side
+/// (`[m, w - 1 - m] x [m, h - 1 - m]`, the margin capped at half the image), then, if the
+/// workspace does not contain it, moved to the nearest point of the workspace polygon's edges
+/// and clamped into the shrunk image again.
+///
+/// The margin keeps a servoed tool wholly in view (`servo.image_margin_px`): a target on the
+/// image's edge puts part of the tip out of view, the visible part's centroid lags inward, and
+/// the servo drives the tip further out until it is lost.
+pub fn clip_point_px(
+    p: [f64; 2],
+    workspace: &Workspace,
+    size_px: [u32; 2],
+    margin_px: f64,
+) -> [f64; 2] {
+    let clamp = |p: [f64; 2]| {
+        let axis = |x: f64, n: u32| {
+            let max = f64::from(n.max(1) - 1);
+            let m = if margin_px.is_finite() {
+                margin_px.clamp(0.0, max / 2.0)
+            } else {
+                0.0
+            };
+            x.clamp(m, max - m)
+        };
+        [axis(p[0], size_px[0]), axis(p[1], size_px[1])]
+    };
+    let p = clamp(p);
     if workspace.contains(p) {
         return p;
     }
@@ -134,7 +159,7 @@ pub fn clip_point_px(p: [f64; 2], workspace: &Workspace, size_px: [u32; 2]) -> [
             best = q;
         }
     }
-    best
+    clamp(best)
 }
 
 fn nearest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
@@ -160,17 +185,30 @@ mod tests {
             [100.0, 480.0],
         ])
         .expect("valid");
-        let q = clip_point_px([50.0, 200.0], &ws, [640, 480]);
+        let q = clip_point_px([50.0, 200.0], &ws, [640, 480], 0.0);
         assert!(distance_px(q, [100.0, 200.0]) < 1e-9);
         assert!(ws.contains(q));
+        // The margin keeps targets off the image's edges, also where the workspace reaches them.
+        let q = clip_point_px([639.0, 5.0], &ws, [640, 480], 24.0);
+        assert!(distance_px(q, [615.0, 24.0]) < 1e-9, "{q:?}");
+        let q = clip_point_px([50.0, 470.0], &ws, [640, 480], 24.0);
+        assert!(distance_px(q, [100.0, 455.0]) < 1e-9, "{q:?}");
+        // A margin wider than half the image is capped there.
+        let q = clip_point_px([0.0, 0.0], &Workspace::whole_image(), [11, 11], 100.0);
+        assert!(distance_px(q, [5.0, 5.0]) < 1e-9, "{q:?}");
         let a = Action::Tap {
             at_px: [300.0, 200.0],
         };
-        let (b, moved) = a.clipped(&ws, [640, 480]).expect("finite");
+        let (b, moved) = a.clipped(&ws, [640, 480], 24.0).expect("finite");
         assert!(!moved && b == a);
+        let edge = Action::Tap {
+            at_px: [630.0, 200.0],
+        };
+        let (b, moved) = edge.clipped(&ws, [640, 480], 24.0).expect("finite");
+        assert!(moved && distance_px(b.pixels_px()[0], [615.0, 200.0]) < 1e-9);
         let nan = Action::Tap {
             at_px: [f64::NAN, 1.0],
         };
-        assert!(nan.clipped(&ws, [640, 480]).is_err());
+        assert!(nan.clipped(&ws, [640, 480], 0.0).is_err());
     }
 }

@@ -17,7 +17,7 @@
 //! the push: `u_B = u_S - sign(u_E - u_S) · approach_distance_px`; and when such a push runs
 //! mostly along `v` (`|Δv| > |Δu|`), `B` is taken straight behind it,
 //! `B = S - d · normalise(E - S)`. A push of zero length approaches from the side of `H`. `B`
-//! is clipped into the workspace and the image.
+//! is clipped into the workspace and the image, `servo.image_margin_px` inside its edges.
 
 use std::fmt;
 
@@ -241,6 +241,7 @@ fn push_plan(
         approach_px(params, start_px, end_px, free_side),
         workspace,
         size_px,
+        params.image_margin_px,
     );
     let (yaw_start, yaw_end) = match theta_rad {
         Some((a, e)) if a.is_finite() && e.is_finite() => (

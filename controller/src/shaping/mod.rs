@@ -598,7 +598,11 @@ impl Shaper {
             }
         };
         let size_px = [current.width_px(), current.height_px()];
-        let (executed, clipped) = action.clipped(self.vision.workspace(), size_px)?;
+        let (executed, clipped) = action.clipped(
+            self.vision.workspace(),
+            size_px,
+            self.executor.params().image_margin_px,
+        )?;
         let plan = plan_action(
             self.executor.params(),
             self.vision.workspace(),
