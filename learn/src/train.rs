@@ -46,6 +46,14 @@ pub struct TrainConfig {
     pub batch_size: Option<usize>,
     /// AdamW's decoupled weight decay (original code: 0, plain Adam).
     pub weight_decay: f64,
+    /// Reduce-on-plateau schedule: the learning rate is multiplied by this factor whenever the
+    /// validation loss has not improved for [`TrainConfig::lr_decay_patience_epochs`] epochs
+    /// (since the best epoch or the last reduction). 1 (the original code) keeps it constant.
+    pub lr_decay_factor: f64,
+    /// Epochs without a better validation loss before the learning rate is reduced (0: never).
+    pub lr_decay_patience_epochs: usize,
+    /// The schedule never reduces the learning rate below this.
+    pub min_learning_rate: f64,
     /// Threads the batch's gradient is split over (the result does not depend on it beyond
     /// rounding).
     pub threads: usize,
@@ -64,6 +72,9 @@ impl Default for TrainConfig {
             patience_epochs: 2_500,
             batch_size: None,
             weight_decay: 0.0,
+            lr_decay_factor: 1.0,
+            lr_decay_patience_epochs: 0,
+            min_learning_rate: 1e-6,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         }
     }
@@ -96,6 +107,24 @@ impl TrainConfig {
         }
         if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
             return bad(format!("weight_decay = {}, want >= 0", self.weight_decay));
+        }
+        if !(self.lr_decay_factor.is_finite()
+            && self.lr_decay_factor > 0.0
+            && self.lr_decay_factor <= 1.0)
+        {
+            return bad(format!(
+                "lr_decay_factor = {}, want in (0, 1]",
+                self.lr_decay_factor
+            ));
+        }
+        if !(self.min_learning_rate.is_finite()
+            && self.min_learning_rate > 0.0
+            && self.min_learning_rate <= self.learning_rate)
+        {
+            return bad(format!(
+                "min_learning_rate = {}, want in (0, learning_rate = {}]",
+                self.min_learning_rate, self.learning_rate
+            ));
         }
         if self.threads == 0 || self.threads > 256 {
             return bad(format!("threads = {}, want 1 to 256", self.threads));
@@ -152,6 +181,8 @@ pub struct Progress {
     pub val_loss: Option<f64>,
     /// The best validation loss so far.
     pub best_val_loss: f64,
+    /// The learning rate of this epoch.
+    pub learning_rate: f64,
 }
 
 /// Smooth-L1 (PyTorch's `SmoothL1Loss`, mean over all elements) of a prediction.
@@ -231,6 +262,9 @@ pub fn train(
     let mut best_epoch = 0;
     let mut best = net.mlp.tensors()?;
     let mut epochs_run = 0;
+    let mut lr = config.learning_rate;
+    // The epoch the plateau is counted from: the best one, or the last reduction after it.
+    let mut plateau_from = 0;
     for epoch in 1..=config.epochs {
         let train_loss = match config.batch_size {
             None => {
@@ -287,12 +321,23 @@ pub fn train(
             train_loss,
             val_loss,
             best_val_loss,
+            learning_rate: lr,
         };
         if progress(&report).is_break() {
             return Err(LearnError::Interrupted { epochs: epoch });
         }
         if config.patience_epochs > 0 && epoch - best_epoch >= config.patience_epochs {
             break;
+        }
+        plateau_from = plateau_from.max(best_epoch);
+        if config.lr_decay_patience_epochs > 0
+            && config.lr_decay_factor < 1.0
+            && epoch - plateau_from >= config.lr_decay_patience_epochs
+            && lr > config.min_learning_rate
+        {
+            lr = (lr * config.lr_decay_factor).max(config.min_learning_rate);
+            opt.set_learning_rate(lr);
+            plateau_from = epoch;
         }
     }
     net.mlp.set_tensors(&best)?;

@@ -130,6 +130,76 @@ fn training_is_reproducible_and_early_stopping_keeps_the_best_epoch() {
 }
 
 #[test]
+fn the_learning_rate_is_reduced_on_plateaus_down_to_its_floor() {
+    // A step size that overfits 160 examples quickly: the validation loss stops improving, so
+    // the schedule reduces the rate by the factor after each plateau of 20 epochs, and never
+    // below the floor; training with the schedule is as reproducible as without.
+    let data = synthetic(200, 2);
+    let config = TrainConfig {
+        learning_rate: 0.05,
+        lr_decay_factor: 0.5,
+        lr_decay_patience_epochs: 20,
+        min_learning_rate: 0.05 / 8.0,
+        ..quick_config(600)
+    };
+    let mut rates = Vec::new();
+    let a = train(&data, &config, None, &[], &mut |p| {
+        rates.push((p.epoch, p.learning_rate, p.best_val_loss));
+        ControlFlow::Continue(())
+    })
+    .expect("trains");
+    assert!(
+        (rates[0].1 - 0.05).abs() < 1e-12,
+        "starts at the configured rate"
+    );
+    let distinct: Vec<f64> = rates.iter().fold(Vec::new(), |mut v, r| {
+        if v.last() != Some(&r.1) {
+            v.push(r.1);
+        }
+        v
+    });
+    assert_eq!(
+        distinct,
+        vec![0.05, 0.025, 0.0125, 0.00625],
+        "halved at each plateau down to the floor"
+    );
+    // Each reduction comes after at least 20 epochs without a better validation loss.
+    for w in rates.windows(2) {
+        if w[1].1 < w[0].1 {
+            let epoch = w[0].0;
+            let best_before = w[0].2;
+            let last_better = rates
+                .iter()
+                .filter(|r| r.0 <= epoch && r.2 <= best_before)
+                .map(|r| r.0)
+                .min()
+                .expect("the best epoch");
+            assert!(epoch - last_better >= 20 - 1, "reduced at epoch {epoch}");
+        }
+    }
+    let b = train(&data, &config, None, &[], &mut quiet()).expect("trains");
+    assert_eq!(a.training(), b.training());
+    // A factor above 1 or a floor above the rate is refused.
+    for bad in [
+        TrainConfig {
+            lr_decay_factor: 1.5,
+            ..config.clone()
+        },
+        TrainConfig {
+            min_learning_rate: 0.1,
+            ..config.clone()
+        },
+    ] {
+        let e = train(&data, &bad, None, &[], &mut quiet()).expect_err("refused");
+        assert!(
+            e.to_string().contains("lr_decay_factor")
+                || e.to_string().contains("min_learning_rate"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
 // "Exact" is the claim: loaded predictions are bit-identical.
 #[allow(clippy::float_cmp)]
 fn save_load_predict_is_exact() {

@@ -56,6 +56,16 @@ pub struct Args {
     /// AdamW's decoupled weight decay (default 0: Adam, as the original code).
     #[arg(long)]
     pub weight_decay: Option<f64>,
+    /// Multiply the learning rate by this when the validation loss has not improved for
+    /// --lr-decay-patience epochs (default 1: constant, as the original code).
+    #[arg(long)]
+    pub lr_decay: Option<f64>,
+    /// Epochs without a better validation loss before the learning rate is reduced.
+    #[arg(long)]
+    pub lr_decay_patience: Option<usize>,
+    /// The learning rate is never reduced below this (default 1e-6).
+    #[arg(long)]
+    pub min_lr: Option<f64>,
     /// Continue training from this model.
     #[arg(long, value_name = "MODEL.safetensors")]
     pub from: Option<PathBuf>,
@@ -100,6 +110,15 @@ pub fn run(args: &Args) -> Result<()> {
     }
     if let Some(w) = args.weight_decay {
         config.weight_decay = w;
+    }
+    if let Some(f) = args.lr_decay {
+        config.lr_decay_factor = f;
+    }
+    if let Some(p) = args.lr_decay_patience {
+        config.lr_decay_patience_epochs = p;
+    }
+    if let Some(m) = args.min_lr {
+        config.min_learning_rate = m;
     }
     config.validate()?;
     let start = match &args.from {
@@ -148,8 +167,8 @@ pub fn run(args: &Args) -> Result<()> {
         bar.set_position(p.epoch as u64);
         if p.val_loss.is_some() {
             bar.set_message(format!(
-                "train {:.4}  best val {:.4}",
-                p.train_loss, p.best_val_loss
+                "train {:.4}  best val {:.4}  lr {:.1e}",
+                p.train_loss, p.best_val_loss, p.learning_rate
             ));
         }
         if stop.load(Ordering::Relaxed) {
