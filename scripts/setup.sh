@@ -8,7 +8,10 @@ set -euo pipefail
 
 # opencv-rust generates its bindings with libclang against the system OpenCV 4.6;
 # wgpu renders off-screen through Vulkan, on Mesa's lavapipe when there is no GPU.
-SANDSERVO_DEBIAN_PACKAGES=(libopencv-dev clang libclang-dev mesa-vulkan-drivers libvulkan1 pkg-config)
+# plotters draws the reports' text with system fonts (fontconfig, FreeType, DejaVu); the
+# report test opens the pages in headless Chromium.
+SANDSERVO_DEBIAN_PACKAGES=(libopencv-dev clang libclang-dev mesa-vulkan-drivers libvulkan1 pkg-config
+  libfontconfig1-dev libfreetype-dev fonts-dejavu-core chromium)
 
 missing=()
 for pkg in "${SANDSERVO_DEBIAN_PACKAGES[@]}"; do

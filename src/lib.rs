@@ -9,6 +9,7 @@
 //! - [`models`]: the shipped default push model.
 //! - [`realism`]: how close the simulated camera is to the real one.
 //! - [`truth`]: ground truth measured beside a closed-loop run.
+//! - [`report`]: a run's report page, charts and image strip.
 
 pub use sandservo_controller as controller;
 pub use sandservo_learn as learn;
@@ -18,4 +19,5 @@ pub use sandservo_sim as sim;
 pub mod demos;
 pub mod models;
 pub mod realism;
+pub mod report;
 pub mod truth;

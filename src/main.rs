@@ -32,6 +32,8 @@ enum Command {
     Train(cli::train::Args),
     /// Synthetic demonstrations: record them in the simulator, extract push triplets.
     Demos(cli::demos::Args),
+    /// (Re)write a run folder's report (report.html, its charts and image strip).
+    Report(cli::report::Args),
 }
 
 fn main() -> Result<()> {
@@ -45,5 +47,6 @@ fn main() -> Result<()> {
         Command::Dataset(args) => cli::dataset::run(&args),
         Command::Train(args) => cli::train::run(&args),
         Command::Demos(args) => cli::demos::run(&args),
+        Command::Report(args) => cli::report::run(&args),
     }
 }

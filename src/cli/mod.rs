@@ -10,6 +10,7 @@ pub mod dataset;
 pub mod demos;
 pub mod realism;
 pub mod render;
+pub mod report;
 pub mod run;
 pub mod scenes;
 pub mod train;

@@ -19,8 +19,7 @@ use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
 use sandservo::sim::SimConfig;
 use sandservo::sim::render::{CameraEffects, RenderConfig};
 use sandservo::sim::scenario;
-use sandservo::truth::TruthProbe;
-use serde::Serialize;
+use sandservo::truth::{TruthProbe, TruthRecord};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -194,22 +193,6 @@ impl Recorder for Progress {
     }
 }
 
-/// Ground truth kept beside the controller's own record (metrics only).
-#[derive(Debug, Serialize)]
-struct Truth {
-    iou_initial: Option<f64>,
-    iou_final: Option<f64>,
-    /// IoU at each observation: entry `k - 1` is the state photographed as `I_k`.
-    iou_per_iteration: Vec<f64>,
-    grains: usize,
-    grains_lost: usize,
-    physics_wall_secs: f64,
-    render_wall_secs: f64,
-    frames_rendered: u64,
-    frames_with_sand_rendered: u64,
-    setup_wall_secs: f64,
-}
-
 /// Runs the experiment.
 pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
@@ -362,10 +345,11 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let plant = collecting.into_inner();
     let times = plant.plant().times();
-    let truth = Truth {
+    let truth = TruthRecord {
         iou_initial,
         iou_final: plant.iou_now(),
         iou_per_iteration: plant.iou_per_observation().to_vec(),
+        height_rms_mm_per_iteration: plant.height_rms_mm_per_observation().to_vec(),
         grains,
         grains_lost: plant.plant().world().grains_accounting().lost,
         physics_wall_secs: times.physics.as_secs_f64(),
@@ -380,6 +364,9 @@ pub fn run(args: &Args) -> Result<()> {
         serde_json::to_string_pretty(&truth)?.as_bytes(),
     )
     .with_context(|| format!("writing {}", truth_path.display()))?;
+    // The page is written for every run that recorded one, interrupted and aborted ones too.
+    let report = sandservo::report::write_run_report(&out, &summary, Some(&truth))
+        .with_context(|| format!("writing the report in {}", out.display()))?;
     if summary.termination.rule == StopRule::Interrupted {
         let signal = stop.requested().unwrap_or(0);
         eprintln!(
@@ -428,7 +415,12 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     println!("output: {}", out.display());
-    println!("  summary.json, events.jsonl, desired.png, iter_XXX.png (I_k), truth.json");
+    println!(
+        "  summary.json, events.jsonl, desired.png, iter_XXX.png (I_k), truth.json, {} \
+         (with its charts, image strip and {})",
+        report.html.display(),
+        sandservo::report::REPORT_DATA
+    );
     if summary.termination.rule == StopRule::Aborted {
         bail!("run aborted: {}", summary.termination.detail);
     }

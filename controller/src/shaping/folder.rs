@@ -43,12 +43,15 @@ pub enum OutputFolder {
     },
 }
 
-/// File names a run writes (and the temporary names of [`write_atomic`]).
+/// File names a run writes (and the temporary names of [`write_atomic`]). The run's report
+/// (the `sandservo` crate's `report`) writes only names starting with `report`.
 fn is_run_file(name: &str) -> bool {
     matches!(
         name,
         "summary.json" | "events.jsonl" | "desired.png" | "truth.json" | ".write-check"
     ) || (name.starts_with("iter_") && name.ends_with(".png"))
+        || (name.starts_with("report")
+            && [".html", ".png", ".json"].iter().any(|e| name.ends_with(e)))
         || name.ends_with(".tmp")
 }
 
@@ -157,6 +160,10 @@ mod tests {
         let dir = scratch("run");
         fs::create_dir_all(&dir).expect("dir");
         fs::write(dir.join("iter_003.png"), b"stale").expect("file");
+        // The run's report is part of the run.
+        for f in ["report.html", "report_strip.png", "report_data.json"] {
+            fs::write(dir.join(f), b"stale").expect("file");
+        }
         let err = prepare_output_folder(&dir, ExistingOutput::Refuse).expect_err("refused");
         assert!(err.to_string().contains("--overwrite"), "{err}");
         // Resume with no (whole) summary: the run did not finish, so it is replaced.
@@ -171,6 +178,7 @@ mod tests {
             "stale files gone"
         );
         fs::write(dir.join("notes.txt"), b"mine").expect("file");
+        fs::write(dir.join("report.docx"), b"mine too").expect("file");
         let err = prepare_output_folder(&dir, ExistingOutput::Overwrite).expect_err("foreign");
         assert!(err.to_string().contains("notes.txt"), "{err}");
         assert!(dir.join("notes.txt").exists(), "nothing deleted");

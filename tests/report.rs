@@ -1,0 +1,199 @@
+//! A run writes its report: `report.html` with its charts and image strip, whose plotted
+//! numbers (`report_data.json`) are the logged ones; `sandservo report` rebuilds the same;
+//! and the page renders in a real (headless) browser with every image loaded.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sandservo::report::{REPORT_DATA, REPORT_HTML, RunReportData};
+use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
+
+/// CI sets this to 1: the browser check fails instead of skipping when Chromium is missing.
+const ENV_REQUIRE_BROWSER: &str = "SANDSERVO_REQUIRE_BROWSER";
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sandservo-report-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The `src` of every `<img>` on the page.
+fn image_sources(html: &str) -> Vec<String> {
+    html.split("<img")
+        .skip(1)
+        .filter_map(|tag| {
+            let rest = &tag[tag.find("src=\"")? + 5..];
+            Some(rest[..rest.find('"')?].to_string())
+        })
+        .collect()
+}
+
+fn chromium() -> Option<PathBuf> {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .iter()
+        .map(PathBuf::from)
+        .find(|p| p.exists())
+}
+
+/// The page's DOM after load, from headless Chromium (the flags a closed network needs).
+fn dump_dom(browser: &Path, page: &Path) -> String {
+    let profile = scratch("chromium-profile");
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--allow-file-access-from-files",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .expect("chromium runs");
+    let _ = std::fs::remove_dir_all(&profile);
+    assert!(
+        out.status.success(),
+        "chromium: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn a_run_writes_a_report_whose_plotted_numbers_are_the_logged_ones() {
+    let test = "a_run_writes_a_report_whose_plotted_numbers_are_the_logged_ones";
+    let out = scratch("run");
+    let run = Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .args([
+            "run",
+            "push_small",
+            "--termination",
+            "budget",
+            "--max-iters",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .expect("sandservo runs");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    if !run.status.success() {
+        let required = std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1");
+        if stderr.contains("no wgpu adapter") && !required {
+            eprintln!("{test}: skipped: {stderr}");
+            return;
+        }
+        panic!("{test}: {stderr}");
+    }
+
+    // The plotted numbers are the logged ones, exactly.
+    let summary = json(&out.join("summary.json"));
+    let truth = json(&out.join("truth.json"));
+    let data: RunReportData =
+        serde_json::from_value(json(&out.join(REPORT_DATA))).expect("report data");
+    let errors: Vec<f64> = serde_json::from_value(summary["errors"].clone()).expect("errors");
+    assert_eq!(data.error, errors, "{test}: e_k");
+    assert_eq!(data.k, (1..=errors.len() as u32).collect::<Vec<_>>());
+    let iou: Vec<f64> = serde_json::from_value(truth["iou_per_iteration"].clone()).expect("iou");
+    assert_eq!(data.iou, iou, "{test}: IoU");
+    assert_eq!(data.height_rms_mm.len(), iou.len(), "{test}: one RMS per k");
+    assert!(
+        data.height_rms_mm
+            .iter()
+            .all(|v| v.is_finite() && *v >= 0.0)
+    );
+    let actions = summary["actions"].as_array().expect("actions");
+    assert_eq!(data.actions.len(), actions.len(), "{test}: actions");
+    assert_eq!(actions.len(), 2, "{test}: two pushes");
+    for (row, logged) in data.actions.iter().zip(actions) {
+        assert_eq!(serde_json::json!(row.kind), logged["type"]);
+        assert_eq!(serde_json::json!(row.from_px), logged["start_px"]);
+        assert_eq!(serde_json::json!(row.to_px), logged["end_px"]);
+    }
+    // A budget run: the curve is solid to its end.
+    assert_eq!(data.solid_until_k, errors.len() as u32);
+
+    // Every image the page shows is a PNG beside it.
+    let html = std::fs::read_to_string(out.join(REPORT_HTML)).expect("report.html");
+    let sources = image_sources(&html);
+    assert_eq!(
+        sources.len(),
+        3,
+        "{test}: strip, e_k and truth charts: {sources:?}"
+    );
+    for src in &sources {
+        let bytes = std::fs::read(out.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
+        assert!(bytes.starts_with(b"\x89PNG"), "{test}: {src} is a PNG");
+    }
+    for e in &errors {
+        assert!(
+            html.contains(&format!("{e:.4}")),
+            "{test}: e_k {e} in the table"
+        );
+    }
+
+    // `sandservo report` rebuilds the same numbers from the folder.
+    let before = std::fs::read(out.join(REPORT_DATA)).expect("data");
+    let again = Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .arg("report")
+        .arg(&out)
+        .output()
+        .expect("sandservo report runs");
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(std::fs::read(out.join(REPORT_DATA)).expect("data"), before);
+
+    // The page renders in a real browser, every image loaded.
+    match chromium() {
+        Some(browser) => {
+            let page = out.join(REPORT_HTML).canonicalize().expect("path");
+            let dom = dump_dom(&browser, &page);
+            assert!(
+                dom.contains("<h1>push_small"),
+                "{test}: the page rendered: {dom:.300}"
+            );
+            let marker = format!("data-images-loaded=\"{0}/{0}\"", sources.len());
+            assert!(
+                dom.contains(&marker),
+                "{test}: {marker} not in the DOM: {dom:.500}"
+            );
+        }
+        None if std::env::var(ENV_REQUIRE_BROWSER).is_ok_and(|v| v == "1") => {
+            panic!("{test}: no Chromium (scripts/setup.sh installs it)")
+        }
+        None => eprintln!("{test}: browser check skipped: no Chromium"),
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn report_refuses_a_folder_without_a_run() {
+    let dir = scratch("empty");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let out = Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .arg("report")
+        .arg(&dir)
+        .output()
+        .expect("sandservo report runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("summary.json"),
+        "names what is missing: {stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
