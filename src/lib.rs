@@ -6,6 +6,7 @@
 //! - [`controller`]: the paper's controller.
 //! - [`learn`]: the learned push strategy's network and its training.
 //! - [`demos`]: synthetic push demonstrations recorded in the simulator.
+//! - [`experiment`]: one shaping experiment, from a scene to a finished output folder.
 //! - [`models`]: the shipped default push model.
 //! - [`realism`]: how close the simulated camera is to the real one.
 //! - [`truth`]: ground truth measured beside a closed-loop run.
@@ -17,6 +18,7 @@ pub use sandservo_scenes as scenes;
 pub use sandservo_sim as sim;
 
 pub mod demos;
+pub mod experiment;
 pub mod models;
 pub mod realism;
 pub mod report;

@@ -2,24 +2,14 @@
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use sandservo::controller::dataset::collect::{CollectTarget, Collecting};
-use sandservo::controller::plant::interrupt::{Interruptible, StopRequest};
-use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
+use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::policy::Orientation;
 use sandservo::controller::set_opencv_threads;
 use sandservo::controller::shaping::{
-    Event, FolderRecorder, IterationRecord, Recorder, RunConfig, RunOptions, RunSummary, Shaper,
-    StopRule,
+    ExistingOutput, OutputFolder, RunOptions, StopRule, prepare_output_folder,
 };
-use sandservo::controller::shaping::{
-    ExistingOutput, OutputFolder, prepare_output_folder, write_atomic,
-};
-use sandservo::controller::vision::{Vision, Workspace};
+use sandservo::experiment::{Experiment, Outcome};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
-use sandservo::sim::SimConfig;
-use sandservo::sim::render::{CameraEffects, RenderConfig};
-use sandservo::sim::scenario;
-use sandservo::truth::{TruthProbe, TruthRecord};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -39,7 +29,11 @@ Output folder (--out, default runs/SCENE-sSEED):
   desired.png    I*
   iter_XXX.png   I_k for k = 1, 2, ...
   truth.json     ground truth (metrics only): sand-mask IoU with the desired state before,
-                 after and at each I_k, grains lost, wall time in physics and rendering";
+                 after and at each I_k, heightmap RMS error at each I_k, grains lost, wall
+                 time in physics and rendering
+  report.html    the page to open: the image strip with each action drawn, e_k and the ground
+                 truth against k, the actions with their times (report_*.png beside it, the
+                 plotted numbers in report_data.json)";
 
 #[derive(Debug, clap::Args)]
 #[command(after_help = AFTER_HELP)]
@@ -160,39 +154,6 @@ fn install_signal_handlers(stop: &StopRequest) -> Result<Arc<AtomicBool>> {
     Ok(immediate)
 }
 
-/// A recorder that forwards to the folder and drives a progress bar.
-struct Progress {
-    inner: FolderRecorder,
-    bar: ProgressBar,
-}
-
-impl Recorder for Progress {
-    fn start(
-        &mut self,
-        config: &RunConfig,
-        desired: &image::RgbImage,
-    ) -> sandservo::controller::error::Result<()> {
-        self.inner.start(config, desired)
-    }
-    fn event(&mut self, event: &Event) -> sandservo::controller::error::Result<()> {
-        self.inner.event(event)
-    }
-    fn iteration(
-        &mut self,
-        record: &IterationRecord,
-        image: &image::RgbImage,
-    ) -> sandservo::controller::error::Result<()> {
-        self.bar
-            .set_message(format!("e_{} = {:.3}", record.k, record.error));
-        self.bar.inc(1);
-        self.inner.iteration(record, image)
-    }
-    fn finish(&mut self, summary: &RunSummary) -> sandservo::controller::error::Result<()> {
-        self.bar.finish_and_clear();
-        self.inner.finish(summary)
-    }
-}
-
 /// Runs the experiment.
 pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
@@ -211,7 +172,6 @@ pub fn run(args: &Args) -> Result<()> {
         .validate(std::path::Path::new(&format!("--flags for {}", args.scene)))
         .context("run flags")?;
     let params = super::read_params(args.params.as_deref())?;
-    let params_samples = params.contour.samples;
     // One experiment per core: OpenCV on the calling thread.
     set_opencv_threads(1)?;
     let options = RunOptions {
@@ -225,52 +185,24 @@ pub fn run(args: &Args) -> Result<()> {
         target_error: None,
         keep_going: args.keep_going,
     };
-    let stop = StopRequest::new();
-    let immediate_exit = install_signal_handlers(&stop)?;
-    let collect = match &args.collect {
-        Some(dir) => Some(CollectTarget {
-            vision: Vision::new(
-                params.clone(),
-                Workspace::polygon(scene.workspace_px.clone()).context("workspace")?,
-            )
-            .context("--collect")?,
-            dataset: dir.clone(),
-            label_below_m: 0.5 * (scene.robot.push_height_m + scene.robot.travel_height_m),
-        }),
-        None => None,
-    };
-    let mut shaper = Shaper::from_scene(&scene, params, &options)
-        .with_context(|| format!("controller for scene `{}`", scene.name))?
-        .with_stop_request(stop.clone());
-    // The learned strategy's network: --model, or the shipped one when the run needs it.
-    if args.model.is_some() || shaper.config().strategy == PushStrategy::Learned {
-        let model = sandservo::models::push_model(args.model.as_deref()).with_context(|| {
-            match &args.model {
-                Some(m) => format!("--model {}", m.display()),
-                None => format!(
-                    "the default model {}",
-                    sandservo::models::DEFAULT_MODEL_PATH
-                ),
-            }
-        })?;
-        if model.contour_samples() != params_samples {
-            bail!(
-                "the model takes contours of N = {} samples, the params' contour.samples is {}",
-                model.contour_samples(),
-                params_samples
-            );
-        }
-        shaper = shaper.with_push_model(Box::new(model));
-    }
-    // Everything that does not need the sand is checked before the sand is built.
-    shaper
-        .check_ready()
-        .with_context(|| format!("controller for scene `{}`", scene.name))?;
     let seed = options.seed.unwrap_or(scene.seed);
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-s{seed}", sanitised_name(&scene.name))));
+    let stop = StopRequest::new();
+    let immediate_exit = install_signal_handlers(&stop)?;
+    let experiment = Experiment {
+        scene,
+        params,
+        options,
+        model: args.model.clone(),
+        collect: args.collect.clone(),
+        out: out.clone(),
+    };
+    let scene_name = experiment.scene.name.clone();
+    // Everything that does not need the sand is checked before the sand is built.
+    let checked = experiment.check(&stop)?;
     let existing = if args.overwrite {
         ExistingOutput::Overwrite
     } else if args.resume {
@@ -291,26 +223,9 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let _guard = EmptyFolderGuard(out.clone());
 
-    eprintln!(
-        "building scene `{}` (settling the sand, making I*) ...",
-        scene.name
-    );
-    let render = RenderConfig {
-        effects: CameraEffects::realsense(seed),
-        ..RenderConfig::default()
-    };
-    let prepared = scenario::prepare(&scene, SimConfig::default(), render)
-        .with_context(|| format!("preparing scene `{}`", scene.name))?;
-    let desired_truth = prepared.desired_heightmap.clone();
-    let grains = prepared.world.grain_count();
-    let (plant, desired) = SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default())
-        .context("simulated plant")?;
-    let mut plant = Interruptible::new(
-        Collecting::new(TruthProbe::new(plant, desired_truth), collect),
-        stop.clone(),
-    );
+    eprintln!("building scene `{scene_name}` (settling the sand, making I*) ...");
+    let built = checked.build(&stop)?;
     let setup_wall_secs = t0.elapsed().as_secs_f64();
-    let iou_initial = plant.inner().inner().iou_now();
     if let Some(signal) = stop.requested() {
         // Stopped during the set-up: nothing was written.
         eprintln!("interrupted (signal {signal}) during the set-up: nothing written");
@@ -320,58 +235,38 @@ pub fn run(args: &Args) -> Result<()> {
     // From here a first signal stops the run cleanly; a second exits at once.
     immediate_exit.store(false, Ordering::SeqCst);
 
-    let bar = ProgressBar::new(u64::from(shaper.config().termination.max_iterations) + 1);
+    let bar = ProgressBar::new(u64::from(built.max_iterations()) + 1);
     bar.set_style(
         ProgressStyle::with_template("{spinner} iteration {pos}/{len} {msg} [{elapsed}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let mut recorder = Progress {
-        inner: FolderRecorder::create(&out)
-            .with_context(|| format!("output folder {}", out.display()))?,
-        bar,
-    };
-    eprintln!("{grains} grains; running (output in {}) ...", out.display());
-    let summary = shaper
-        .run(&mut plant, &desired, &mut recorder)
-        .context("shaping run")?;
-
-    let collecting = plant.into_inner();
+    eprintln!(
+        "{} grains; running (output in {}) ...",
+        built.grains(),
+        out.display()
+    );
+    let outcome = built.run(&mut |record| {
+        bar.set_message(format!("e_{} = {:.3}", record.k, record.error));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let Outcome {
+        summary,
+        truth,
+        report,
+        collected_triplets,
+    } = outcome?;
     if let Some(dir) = &args.collect {
         println!(
-            "collected {} triplets into {}",
-            collecting.triplets(),
+            "collected {collected_triplets} triplets into {}",
             dir.display()
         );
     }
-    let plant = collecting.into_inner();
-    let times = plant.plant().times();
-    let truth = TruthRecord {
-        iou_initial,
-        iou_final: plant.iou_now(),
-        iou_per_iteration: plant.iou_per_observation().to_vec(),
-        height_rms_mm_per_iteration: plant.height_rms_mm_per_observation().to_vec(),
-        grains,
-        grains_lost: plant.plant().world().grains_accounting().lost,
-        physics_wall_secs: times.physics.as_secs_f64(),
-        render_wall_secs: times.render.as_secs_f64(),
-        frames_rendered: times.frames,
-        frames_with_sand_rendered: times.sand_frames,
-        setup_wall_secs,
-    };
-    let truth_path = out.join("truth.json");
-    write_atomic(
-        &truth_path,
-        serde_json::to_string_pretty(&truth)?.as_bytes(),
-    )
-    .with_context(|| format!("writing {}", truth_path.display()))?;
-    // The page is written for every run that recorded one, interrupted and aborted ones too.
-    let report = sandservo::report::write_run_report(&out, &summary, Some(&truth))
-        .with_context(|| format!("writing the report in {}", out.display()))?;
     if summary.termination.rule == StopRule::Interrupted {
         let signal = stop.requested().unwrap_or(0);
         eprintln!(
             "interrupted (signal {signal}) at k = {}: arm stopped; kept {} (summary.json with \
-             {} iteration(s), events.jsonl, truth.json, iter_001..{:03}.png)",
+             {} iteration(s), events.jsonl, truth.json, iter_001..{:03}.png, report.html)",
             summary.termination.k,
             out.display(),
             summary.iterations.len(),

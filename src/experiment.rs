@@ -1,0 +1,264 @@
+//! One shaping experiment in the simulator, from a scene to a finished output folder: what
+//! `sandservo run` does, and what the multi-run commands (`bench-policies`) repeat in
+//! parallel.
+//!
+//! Three steps, so that callers can act between them:
+//! 1. [`Experiment::check`]: the controller is built and the learned model loaded and checked
+//!    (cheap: refused input costs no sand);
+//! 2. [`Checked::build`]: the sand settles and the desired image `I*` is made (the set-up);
+//! 3. [`Built::run`]: the closed loop, recorded into the output folder with `truth.json` and
+//!    the report page.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use sandservo_controller::Params;
+use sandservo_controller::dataset::collect::{CollectTarget, Collecting};
+use sandservo_controller::plant::interrupt::{Interruptible, StopRequest};
+use sandservo_controller::plant::sim::{SimPlant, SimPlantConfig};
+use sandservo_controller::shaping::{
+    Event, FolderRecorder, IterationRecord, Recorder, RunConfig, RunOptions, RunSummary, Shaper,
+    write_atomic,
+};
+use sandservo_controller::vision::{Vision, Workspace};
+use sandservo_scenes::{PushStrategy, Scene};
+use sandservo_sim::SimConfig;
+use sandservo_sim::render::{CameraEffects, RenderConfig};
+use sandservo_sim::scenario;
+
+use crate::report::{self, ReportFiles};
+use crate::truth::{TruthProbe, TruthRecord};
+
+/// What one experiment is: a scene (flags already applied and validated), the controller's
+/// parameters and options, the learned model to load, and where the output goes.
+#[derive(Debug, Clone)]
+pub struct Experiment {
+    /// The scene.
+    pub scene: Scene,
+    /// Controller parameters.
+    pub params: Params,
+    /// The protocol's overrides (strategy, seed, budget, ...).
+    pub options: RunOptions,
+    /// The learned strategy's network (`None`: the shipped model, loaded only when the
+    /// strategy is learned).
+    pub model: Option<PathBuf>,
+    /// Self-learning: the dataset folder the run's own triplets are appended to.
+    pub collect: Option<PathBuf>,
+    /// The output folder (made ready by the caller: `shaping::prepare_output_folder`).
+    pub out: PathBuf,
+}
+
+/// An experiment whose controller is built and checked; no sand yet.
+pub struct Checked {
+    experiment: Experiment,
+    shaper: Shaper,
+    collect: Option<CollectTarget>,
+}
+
+/// An experiment with its sand settled and `I*` made, ready to run.
+pub struct Built {
+    experiment: Experiment,
+    shaper: Shaper,
+    plant: Interruptible<Collecting<TruthProbe>>,
+    desired: image::RgbImage,
+    grains: usize,
+    iou_initial: Option<f64>,
+    setup_wall_secs: f64,
+}
+
+/// A finished (or stopped) experiment.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The controller's record (also `summary.json`).
+    pub summary: RunSummary,
+    /// The ground truth (also `truth.json`).
+    pub truth: TruthRecord,
+    /// The report's files.
+    pub report: ReportFiles,
+    /// Triplets appended to the `collect` dataset.
+    pub collected_triplets: usize,
+}
+
+impl Experiment {
+    /// The seed the run uses: `options.seed`, else the scene's.
+    pub fn seed(&self) -> u64 {
+        self.options.seed.unwrap_or(self.scene.seed)
+    }
+
+    /// Builds the controller and loads the learned model (when given or needed), and checks
+    /// everything that does not need the sand.
+    pub fn check(self, stop: &StopRequest) -> Result<Checked> {
+        let scene = &self.scene;
+        let collect = match &self.collect {
+            Some(dir) => Some(CollectTarget {
+                vision: Vision::new(
+                    self.params.clone(),
+                    Workspace::polygon(scene.workspace_px.clone()).context("workspace")?,
+                )
+                .context("--collect")?,
+                dataset: dir.clone(),
+                label_below_m: 0.5 * (scene.robot.push_height_m + scene.robot.travel_height_m),
+            }),
+            None => None,
+        };
+        let mut shaper = Shaper::from_scene(scene, self.params.clone(), &self.options)
+            .with_context(|| format!("controller for scene `{}`", scene.name))?
+            .with_stop_request(stop.clone());
+        if self.model.is_some() || shaper.config().strategy == PushStrategy::Learned {
+            let model = crate::models::push_model(self.model.as_deref()).with_context(|| {
+                match &self.model {
+                    Some(m) => format!("--model {}", m.display()),
+                    None => format!("the default model {}", crate::models::DEFAULT_MODEL_PATH),
+                }
+            })?;
+            if model.contour_samples() != self.params.contour.samples {
+                bail!(
+                    "the model takes contours of N = {} samples, the params' contour.samples is {}",
+                    model.contour_samples(),
+                    self.params.contour.samples
+                );
+            }
+            shaper = shaper.with_push_model(Box::new(model));
+        }
+        shaper
+            .check_ready()
+            .with_context(|| format!("controller for scene `{}`", scene.name))?;
+        Ok(Checked {
+            experiment: self,
+            shaper,
+            collect,
+        })
+    }
+}
+
+impl Checked {
+    /// The run's configuration (strategy, termination, ...).
+    pub fn config(&self) -> &RunConfig {
+        self.shaper.config()
+    }
+
+    /// Settles the sand and makes `I*` (the set-up; tens of seconds on a full-size scene).
+    pub fn build(self, stop: &StopRequest) -> Result<Built> {
+        let t0 = Instant::now();
+        let scene = &self.experiment.scene;
+        let render = RenderConfig {
+            effects: CameraEffects::realsense(self.experiment.seed()),
+            ..RenderConfig::default()
+        };
+        let prepared = scenario::prepare(scene, SimConfig::default(), render)
+            .with_context(|| format!("preparing scene `{}`", scene.name))?;
+        let desired_truth = prepared.desired_heightmap.clone();
+        let grains = prepared.world.grain_count();
+        let (plant, desired) = SimPlant::from_scenario(prepared, scene, SimPlantConfig::default())
+            .context("simulated plant")?;
+        let plant = Interruptible::new(
+            Collecting::new(TruthProbe::new(plant, desired_truth), self.collect),
+            stop.clone(),
+        );
+        let iou_initial = plant.inner().inner().iou_now();
+        Ok(Built {
+            experiment: self.experiment,
+            shaper: self.shaper,
+            plant,
+            desired,
+            grains,
+            iou_initial,
+            setup_wall_secs: t0.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+/// Forwards to the folder recorder and tells the caller of each iteration.
+struct Observed<'a> {
+    inner: FolderRecorder,
+    on_iteration: &'a mut dyn FnMut(&IterationRecord),
+}
+
+impl Recorder for Observed<'_> {
+    fn start(
+        &mut self,
+        config: &RunConfig,
+        desired: &image::RgbImage,
+    ) -> sandservo_controller::error::Result<()> {
+        self.inner.start(config, desired)
+    }
+    fn event(&mut self, event: &Event) -> sandservo_controller::error::Result<()> {
+        self.inner.event(event)
+    }
+    fn iteration(
+        &mut self,
+        record: &IterationRecord,
+        image: &image::RgbImage,
+    ) -> sandservo_controller::error::Result<()> {
+        (self.on_iteration)(record);
+        self.inner.iteration(record, image)
+    }
+    fn finish(&mut self, summary: &RunSummary) -> sandservo_controller::error::Result<()> {
+        self.inner.finish(summary)
+    }
+}
+
+impl Built {
+    /// Grains in the world.
+    pub fn grains(&self) -> usize {
+        self.grains
+    }
+
+    /// Wall seconds the set-up took.
+    pub fn setup_wall_secs(&self) -> f64 {
+        self.setup_wall_secs
+    }
+
+    /// The iteration budget `K` (for progress bars: `K + 1` observations at most).
+    pub fn max_iterations(&self) -> u32 {
+        self.shaper.config().termination.max_iterations
+    }
+
+    /// Runs the loop into the output folder; `on_iteration` sees every record as it is made.
+    /// Writes `summary.json`, `events.jsonl`, the images, `truth.json` and the report, also
+    /// for a run that was interrupted or aborted (see `summary.termination`).
+    pub fn run(mut self, on_iteration: &mut dyn FnMut(&IterationRecord)) -> Result<Outcome> {
+        let out = self.experiment.out.clone();
+        let mut recorder = Observed {
+            inner: FolderRecorder::create(&out)
+                .with_context(|| format!("output folder {}", out.display()))?,
+            on_iteration,
+        };
+        let summary = self
+            .shaper
+            .run(&mut self.plant, &self.desired, &mut recorder)
+            .context("shaping run")?;
+        let collecting = self.plant.into_inner();
+        let collected_triplets = collecting.triplets();
+        let probe = collecting.into_inner();
+        let times = probe.plant().times();
+        let truth = TruthRecord {
+            iou_initial: self.iou_initial,
+            iou_final: probe.iou_now(),
+            iou_per_iteration: probe.iou_per_observation().to_vec(),
+            height_rms_mm_per_iteration: probe.height_rms_mm_per_observation().to_vec(),
+            grains: self.grains,
+            grains_lost: probe.plant().world().grains_accounting().lost,
+            physics_wall_secs: times.physics.as_secs_f64(),
+            render_wall_secs: times.render.as_secs_f64(),
+            frames_rendered: times.frames,
+            frames_with_sand_rendered: times.sand_frames,
+            setup_wall_secs: self.setup_wall_secs,
+        };
+        let truth_path = out.join("truth.json");
+        write_atomic(
+            &truth_path,
+            serde_json::to_string_pretty(&truth)?.as_bytes(),
+        )
+        .with_context(|| format!("writing {}", truth_path.display()))?;
+        let report = report::write_run_report(&out, &summary, Some(&truth))
+            .with_context(|| format!("writing the report in {}", out.display()))?;
+        Ok(Outcome {
+            summary,
+            truth,
+            report,
+            collected_triplets,
+        })
+    }
+}
