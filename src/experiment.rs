@@ -30,6 +30,23 @@ use sandservo_sim::scenario;
 use crate::report::{self, ReportFiles};
 use crate::truth::{TruthProbe, TruthRecord};
 
+/// A scene name as a folder name: ASCII letters, digits, `-`, `_` and inner `.` kept, anything
+/// else (path separators, `..`, spaces) replaced by `_`.
+pub fn folder_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let s = s.trim_matches('.').replace("..", "_");
+    if s.is_empty() { "scene".into() } else { s }
+}
+
 /// What one experiment is: a scene (flags already applied and validated), the controller's
 /// parameters and options, the learned model to load, and where the output goes.
 #[derive(Debug, Clone)]

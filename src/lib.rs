@@ -8,6 +8,7 @@
 //! - [`demos`]: synthetic push demonstrations recorded in the simulator.
 //! - [`experiment`]: one shaping experiment, from a scene to a finished output folder.
 //! - [`models`]: the shipped default push model.
+//! - [`policy_bench`]: push strategies against each other on scenes over seeds.
 //! - [`realism`]: how close the simulated camera is to the real one.
 //! - [`truth`]: ground truth measured beside a closed-loop run.
 //! - [`report`]: a run's report page, charts and image strip.
@@ -20,6 +21,7 @@ pub use sandservo_sim as sim;
 pub mod demos;
 pub mod experiment;
 pub mod models;
+pub mod policy_bench;
 pub mod realism;
 pub mod report;
 pub mod truth;

@@ -34,6 +34,8 @@ enum Command {
     Demos(cli::demos::Args),
     /// (Re)write a run folder's report (report.html, its charts and image strip).
     Report(cli::report::Args),
+    /// Push strategies against each other on scenes over seeds, in parallel: a table.
+    BenchPolicies(cli::bench_policies::Args),
 }
 
 fn main() -> Result<()> {
@@ -48,5 +50,6 @@ fn main() -> Result<()> {
         Command::Train(args) => cli::train::run(&args),
         Command::Demos(args) => cli::demos::run(&args),
         Command::Report(args) => cli::report::run(&args),
+        Command::BenchPolicies(args) => cli::bench_policies::run(&args),
     }
 }

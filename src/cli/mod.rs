@@ -6,6 +6,7 @@ use anyhow::{Context, Result};
 use sandservo::controller::Params;
 use sandservo::scenes::{MAX_SCENE_FILE_BYTES, read_text_capped};
 
+pub mod bench_policies;
 pub mod dataset;
 pub mod demos;
 pub mod realism;

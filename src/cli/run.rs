@@ -8,7 +8,7 @@ use sandservo::controller::set_opencv_threads;
 use sandservo::controller::shaping::{
     ExistingOutput, OutputFolder, RunOptions, StopRule, prepare_output_folder,
 };
-use sandservo::experiment::{Experiment, Outcome};
+use sandservo::experiment::{Experiment, Outcome, folder_name};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -99,23 +99,6 @@ pub struct Args {
     pub resume: bool,
 }
 
-/// A scene name as a folder name: ASCII letters, digits, `-`, `_` and inner `.` kept, anything
-/// else (path separators, `..`, spaces) replaced by `_`.
-pub fn sanitised_name(name: &str) -> String {
-    let s: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    let s = s.trim_matches('.').replace("..", "_");
-    if s.is_empty() { "scene".into() } else { s }
-}
-
 /// Removes the output folder when it is dropped empty: a run refused or failed before writing
 /// anything leaves no folder behind (`remove_dir` removes empty folders only).
 struct EmptyFolderGuard(PathBuf);
@@ -189,7 +172,7 @@ pub fn run(args: &Args) -> Result<()> {
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-s{seed}", sanitised_name(&scene.name))));
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-s{seed}", folder_name(&scene.name))));
     let stop = StopRequest::new();
     let immediate_exit = install_signal_handlers(&stop)?;
     let experiment = Experiment {
@@ -329,11 +312,11 @@ mod tests {
 
     #[test]
     fn scene_names_become_folder_names_inside_runs() {
-        assert_eq!(sanitised_name("push_c"), "push_c");
-        assert_eq!(sanitised_name("../../escaped"), "___escaped");
-        assert_eq!(sanitised_name("/etc/passwd"), "_etc_passwd");
-        assert_eq!(sanitised_name("..."), "scene");
-        assert!(!sanitised_name("a/../b").contains('/'));
+        assert_eq!(folder_name("push_c"), "push_c");
+        assert_eq!(folder_name("../../escaped"), "___escaped");
+        assert_eq!(folder_name("/etc/passwd"), "_etc_passwd");
+        assert_eq!(folder_name("..."), "scene");
+        assert!(!folder_name("a/../b").contains('/'));
     }
 
     #[derive(Debug, clap::Parser)]

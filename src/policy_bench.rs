@@ -1,0 +1,423 @@
+//! Policy benchmarks: every (scene, strategy, seed) cell run as a whole experiment, in
+//! parallel (one run per core by default), then a table of mean ± std over seeds per scene
+//! and strategy: final `e_k`, iterations to termination, ground-truth IoU and heightmap RMS
+//! error, simulated and wall time. Written as `runs.csv` (one row per run), `table.csv` and
+//! `table.html`; each run keeps its own folder and report under `OUT/SCENE/STRATEGY-sSEED`.
+//!
+//! A cell whose folder holds a finished run is not run again: its record is read back, so an
+//! interrupted benchmark resumes where it stopped.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use sandservo_controller::Params;
+use sandservo_controller::plant::interrupt::StopRequest;
+use sandservo_controller::shaping::{
+    ExistingOutput, IterationRecord, OutputFolder, RunOptions, RunSummary, prepare_output_folder,
+    write_atomic,
+};
+use sandservo_scenes::{PushStrategy, Scene, TerminationRule};
+use serde::{Deserialize, Serialize};
+
+use crate::experiment::{Experiment, folder_name};
+use crate::report;
+use crate::truth::TruthRecord;
+
+const TABLE_TEMPLATE: &str = include_str!("report/policy_table.html");
+
+/// One cell of the benchmark.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cell {
+    /// Index of the scene in [`PolicyBench::scenes`].
+    pub scene: usize,
+    /// The push strategy.
+    pub strategy: PushStrategy,
+    /// The seed (packing, camera noise, controller draws).
+    pub seed: u64,
+}
+
+/// What to benchmark.
+#[derive(Debug, Clone)]
+pub struct PolicyBench {
+    /// The scenes (validated).
+    pub scenes: Vec<Scene>,
+    /// The push strategies.
+    pub strategies: Vec<PushStrategy>,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// Controller parameters.
+    pub params: Params,
+    /// Iteration budget (default: each scene's).
+    pub max_iterations: Option<u32>,
+    /// Termination rule (default: each scene's).
+    pub termination: Option<TerminationRule>,
+    /// The learned strategy's model (default: the shipped one).
+    pub model: Option<PathBuf>,
+    /// The benchmark's folder.
+    pub out: PathBuf,
+}
+
+/// One run's figures (a row of `runs.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRow {
+    /// Scene name.
+    pub scene: String,
+    /// Push strategy.
+    pub strategy: String,
+    /// Seed.
+    pub seed: u64,
+    /// How the run ended (`max_iterations`, `strict`, `aborted`, ...).
+    pub termination: String,
+    /// The iteration `k` it ended at.
+    pub k_end: u32,
+    /// Actions made.
+    pub actions: usize,
+    /// `e_1`.
+    pub first_error: f64,
+    /// The last `e_k`.
+    pub final_error: f64,
+    /// Ground-truth IoU with the desired state after the last action.
+    pub final_iou: Option<f64>,
+    /// Ground-truth heightmap RMS error to the desired state after the last action, mm.
+    pub final_height_rms_mm: Option<f64>,
+    /// Plant seconds of the loop.
+    pub sim_s: f64,
+    /// Wall seconds: set-up plus loop.
+    pub wall_s: f64,
+}
+
+impl RunRow {
+    fn new(summary: &RunSummary, truth: Option<&TruthRecord>) -> Self {
+        let lower = |v: serde_json::Value| v.as_str().map(str::to_owned).unwrap_or_default();
+        RunRow {
+            scene: summary.scene.clone(),
+            strategy: lower(serde_json::to_value(summary.strategy).unwrap_or_default()),
+            seed: summary.seed,
+            termination: lower(serde_json::to_value(summary.termination.rule).unwrap_or_default()),
+            k_end: summary.termination.k,
+            actions: summary.actions.len(),
+            first_error: summary.errors.first().copied().unwrap_or(f64::NAN),
+            final_error: summary.errors.last().copied().unwrap_or(f64::NAN),
+            final_iou: truth.and_then(|t| t.iou_final),
+            final_height_rms_mm: truth.and_then(|t| t.height_rms_mm_per_iteration.last().copied()),
+            sim_s: summary.sim_secs,
+            wall_s: summary.wall_secs + truth.map_or(0.0, |t| t.setup_wall_secs),
+        }
+    }
+}
+
+/// Mean and standard deviation (sample, `n - 1`; 0 for one value) of what was measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation.
+    pub std: f64,
+    /// Values it was taken over.
+    pub n: usize,
+}
+
+impl MeanStd {
+    /// Over the finite values (`None` when there is none).
+    pub fn of(values: impl IntoIterator<Item = f64>) -> Option<MeanStd> {
+        let v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let std = if n > 1 {
+            (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        Some(MeanStd { mean, std, n })
+    }
+}
+
+/// One row of the table: a scene and a strategy over the seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableRow {
+    /// Scene name.
+    pub scene: String,
+    /// Push strategy.
+    pub strategy: String,
+    /// Runs (seeds) in the row.
+    pub runs: usize,
+    /// Runs that ended aborted (tool lost, timeout, vision failure).
+    pub aborted: usize,
+    /// Final `e_k`.
+    pub final_error: Option<MeanStd>,
+    /// Iterations to termination (`k` at the end).
+    pub iterations: Option<MeanStd>,
+    /// Final ground-truth IoU.
+    pub final_iou: Option<MeanStd>,
+    /// Final heightmap RMS error, mm.
+    pub final_height_rms_mm: Option<MeanStd>,
+    /// Plant seconds.
+    pub sim_s: Option<MeanStd>,
+    /// Wall seconds (set-up and loop).
+    pub wall_s: Option<MeanStd>,
+}
+
+/// The table, grouped by scene then strategy in the order given.
+pub fn table(rows: &[RunRow], bench: &PolicyBench) -> Vec<TableRow> {
+    let mut groups: BTreeMap<(usize, usize), Vec<&RunRow>> = BTreeMap::new();
+    let scene_index = |name: &str| bench.scenes.iter().position(|s| s.name == name);
+    let strategy_index = |name: &str| {
+        bench.strategies.iter().position(|s| {
+            serde_json::to_value(s)
+                .ok()
+                .and_then(|v| v.as_str().map(|v| v == name))
+                .unwrap_or(false)
+        })
+    };
+    for r in rows {
+        let key = (
+            scene_index(&r.scene).unwrap_or(usize::MAX),
+            strategy_index(&r.strategy).unwrap_or(usize::MAX),
+        );
+        groups.entry(key).or_default().push(r);
+    }
+    groups
+        .into_values()
+        .map(|g| TableRow {
+            scene: g[0].scene.clone(),
+            strategy: g[0].strategy.clone(),
+            runs: g.len(),
+            aborted: g.iter().filter(|r| r.termination == "aborted").count(),
+            final_error: MeanStd::of(g.iter().map(|r| r.final_error)),
+            iterations: MeanStd::of(g.iter().map(|r| f64::from(r.k_end))),
+            final_iou: MeanStd::of(g.iter().filter_map(|r| r.final_iou)),
+            final_height_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_height_rms_mm)),
+            sim_s: MeanStd::of(g.iter().map(|r| r.sim_s)),
+            wall_s: MeanStd::of(g.iter().map(|r| r.wall_s)),
+        })
+        .collect()
+}
+
+/// What a cell's run told the caller (for progress lines).
+#[derive(Debug, Clone)]
+pub enum CellResult {
+    /// Run now, or read back from a finished folder (`resumed`).
+    Done {
+        /// Its figures.
+        row: RunRow,
+        /// Whether the folder already held the finished run.
+        resumed: bool,
+    },
+    /// It failed before or while running (the message says how).
+    Failed {
+        /// The cell's folder.
+        dir: PathBuf,
+        /// What went wrong.
+        error: String,
+    },
+}
+
+impl PolicyBench {
+    /// Every cell, scene-major.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        for scene in 0..self.scenes.len() {
+            for &strategy in &self.strategies {
+                for &seed in &self.seeds {
+                    cells.push(Cell {
+                        scene,
+                        strategy,
+                        seed,
+                    });
+                }
+            }
+        }
+        cells
+    }
+
+    /// The folder of a cell's run.
+    pub fn cell_dir(&self, cell: &Cell) -> PathBuf {
+        let strategy = serde_json::to_value(cell.strategy)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_else(|| "strategy".into());
+        self.out
+            .join(folder_name(&self.scenes[cell.scene].name))
+            .join(format!("{strategy}-s{}", cell.seed))
+    }
+
+    /// Runs one cell (or reads back its finished run); `on_iteration` sees its records.
+    pub fn run_cell(
+        &self,
+        cell: &Cell,
+        stop: &StopRequest,
+        on_iteration: &mut dyn FnMut(&IterationRecord),
+    ) -> CellResult {
+        let dir = self.cell_dir(cell);
+        match self.try_cell(cell, &dir, stop, on_iteration) {
+            Ok((row, resumed)) => CellResult::Done { row, resumed },
+            Err(e) => CellResult::Failed {
+                dir,
+                error: format!("{e:#}"),
+            },
+        }
+    }
+
+    fn try_cell(
+        &self,
+        cell: &Cell,
+        dir: &Path,
+        stop: &StopRequest,
+        on_iteration: &mut dyn FnMut(&IterationRecord),
+    ) -> Result<(RunRow, bool)> {
+        let experiment = Experiment {
+            scene: self.scenes[cell.scene].clone(),
+            params: self.params.clone(),
+            options: RunOptions {
+                strategy: Some(cell.strategy),
+                seed: Some(cell.seed),
+                max_iterations: self.max_iterations,
+                termination: self.termination,
+                ..RunOptions::default()
+            },
+            model: self.model.clone(),
+            collect: None,
+            out: dir.to_path_buf(),
+        };
+        let checked = experiment.check(stop)?;
+        std::fs::create_dir_all(dir.parent().unwrap_or(dir))
+            .with_context(|| format!("creating {}", dir.display()))?;
+        if let OutputFolder::Finished { .. } = prepare_output_folder(dir, ExistingOutput::Resume)? {
+            let (summary, truth) = report::read_run(dir)?;
+            return Ok((RunRow::new(&summary, truth.as_ref()), true));
+        }
+        if stop.requested().is_some() {
+            bail!("stopped before it started");
+        }
+        let outcome = checked.build(stop)?.run(on_iteration)?;
+        Ok((RunRow::new(&outcome.summary, Some(&outcome.truth)), false))
+    }
+
+    /// Writes `runs.csv`, `table.csv`, `table.json` and `table.html`; returns the table.
+    pub fn write_tables(&self, rows: &[RunRow]) -> Result<Vec<TableRow>> {
+        let table = table(rows, self);
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("creating {}", self.out.display()))?;
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
+        let mut runs = String::from(
+            "scene,strategy,seed,termination,k_end,actions,first_error,final_error,final_iou,\
+             final_height_rms_mm,sim_s,wall_s\n",
+        );
+        for r in rows {
+            runs.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                csv_field(&r.scene),
+                r.strategy,
+                r.seed,
+                r.termination,
+                r.k_end,
+                r.actions,
+                r.first_error,
+                r.final_error,
+                opt(r.final_iou),
+                opt(r.final_height_rms_mm),
+                r.sim_s,
+                r.wall_s
+            ));
+        }
+        self.write(&self.out.join("runs.csv"), runs.as_bytes())?;
+        let ms =
+            |m: Option<MeanStd>| m.map_or(",".to_string(), |m| format!("{},{}", m.mean, m.std));
+        let mut csv = String::from(
+            "scene,strategy,runs,aborted,final_error_mean,final_error_std,iterations_mean,\
+             iterations_std,final_iou_mean,final_iou_std,final_height_rms_mm_mean,\
+             final_height_rms_mm_std,sim_s_mean,sim_s_std,wall_s_mean,wall_s_std\n",
+        );
+        for t in &table {
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{}\n",
+                csv_field(&t.scene),
+                t.strategy,
+                t.runs,
+                t.aborted,
+                ms(t.final_error),
+                ms(t.iterations),
+                ms(t.final_iou),
+                ms(t.final_height_rms_mm),
+                ms(t.sim_s),
+                ms(t.wall_s)
+            ));
+        }
+        self.write(&self.out.join("table.csv"), csv.as_bytes())?;
+        self.write(
+            &self.out.join("table.json"),
+            serde_json::to_string_pretty(&table)?.as_bytes(),
+        )?;
+        let mut env = minijinja::Environment::new();
+        env.add_template("policy_table.html", TABLE_TEMPLATE)
+            .context("the table template")?;
+        let html = env
+            .get_template("policy_table.html")
+            .context("the table template")?
+            .render(minijinja::context! {
+                table => minijinja::value::Serde(&table),
+                runs => minijinja::value::Serde(rows),
+                dirs => rows.iter().map(|r| {
+                    let strategy = &r.strategy;
+                    format!("{}/{strategy}-s{}/report.html", folder_name(&r.scene), r.seed)
+                }).collect::<Vec<_>>(),
+            })
+            .context("rendering the table page")?;
+        self.write(&self.out.join("table.html"), html.as_bytes())?;
+        Ok(table)
+    }
+
+    fn write(&self, path: &Path, bytes: &[u8]) -> Result<()> {
+        write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
+    }
+}
+
+/// The table as text for the terminal.
+pub fn format_table(table: &[TableRow]) -> String {
+    let ms = |m: Option<MeanStd>, digits: usize| {
+        m.map_or("-".to_string(), |m| {
+            format!("{:.d$} ± {:.d$}", m.mean, m.std, d = digits)
+        })
+    };
+    let mut s = format!(
+        "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15}\n",
+        "scene",
+        "strategy",
+        "runs",
+        "aborted",
+        "final e_k",
+        "iterations",
+        "final IoU",
+        "height RMS mm",
+        "sim s",
+        "wall s"
+    );
+    for t in table {
+        s.push_str(&format!(
+            "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15}\n",
+            t.scene,
+            t.strategy,
+            t.runs,
+            t.aborted,
+            ms(t.final_error, 4),
+            ms(t.iterations, 1),
+            ms(t.final_iou, 3),
+            ms(t.final_height_rms_mm, 2),
+            ms(t.sim_s, 1),
+            ms(t.wall_s, 1)
+        ));
+    }
+    s
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
