@@ -181,7 +181,10 @@ mod tests {
         fs::write(dir.join("report.docx"), b"mine too").expect("file");
         let err = prepare_output_folder(&dir, ExistingOutput::Overwrite).expect_err("foreign");
         let msg = err.to_string();
-        assert!(msg.contains("notes.txt") || msg.contains("report.docx"), "{msg}");
+        assert!(
+            msg.contains("notes.txt") || msg.contains("report.docx"),
+            "{msg}"
+        );
         assert!(dir.join("notes.txt").exists(), "nothing deleted");
         assert!(dir.join("report.docx").exists(), "nothing deleted");
         let _ = fs::remove_dir_all(&dir);
