@@ -192,6 +192,34 @@ fn train_writes_a_model_and_its_json_last_line_and_names_bad_data() {
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--overwrite"));
 
+    // The tuned recipe, with a flag over it: its settings are what the model records.
+    let tuned = dir.join("t.safetensors");
+    let out = sandservo(&[
+        "train",
+        "--data",
+        dir.to_str().expect("utf-8"),
+        "--out",
+        tuned.to_str().expect("utf-8"),
+        "--recipe",
+        "tuned",
+        "--epochs",
+        "30",
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{test}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("t.json")).expect("t.json"))
+            .expect("json");
+    let config = &meta["training"]["config"];
+    assert_eq!(config["batch_size"], 200, "{test}: {config}");
+    assert_eq!(config["weight_decay"], 0.05, "{test}: {config}");
+    assert_eq!(config["lr_decay_factor"], 0.3, "{test}: {config}");
+    assert_eq!(config["epochs"], 30, "{test}: the flag wins: {config}");
+
     // A malformed push line is named.
     std::fs::write(dir.join("Y_push_V3.txt"), y.replacen('\t', "\tx", 1)).expect("Y");
     let out = sandservo(&[

@@ -81,6 +81,26 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The testbed's recipe (`train --recipe tuned`): minibatches of 200, Adam(W) with lr
+    /// 1e-3 and decoupled weight decay 0.05, the learning rate cut to 0.3x after each 200
+    /// epochs without a better validation loss (down to 1e-5), early stopping after 600, at
+    /// most 6,000 epochs. On the human data it beats the quoted scikit-learn anchor on every
+    /// output over ten seeded splits (README, Learning pushes); the defaults are the original
+    /// code's.
+    pub fn tuned() -> Self {
+        Self {
+            epochs: 6_000,
+            learning_rate: 1e-3,
+            patience_epochs: 600,
+            batch_size: Some(200),
+            weight_decay: 0.05,
+            lr_decay_factor: 0.3,
+            lr_decay_patience_epochs: 200,
+            min_learning_rate: 1e-5,
+            ..Self::default()
+        }
+    }
+
     /// Checks that the config can train.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));

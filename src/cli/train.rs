@@ -21,12 +21,23 @@ folders given (the paper's text format: U_push_contours_V3.txt and Y_push_V3.txt
 human dataset in $SANDSERVO_REAL_DATA/triplets), as the original code did: a seeded 80/10/10
 split, inputs and outputs standardised with the training set's statistics, full-batch Adam
 (lr 1e-4) on the smooth-L1 loss, at most --epochs epochs, early stopping when the validation
-loss has not improved for --patience epochs (the best weights are kept).
+loss has not improved for --patience epochs (the best weights are kept). --recipe tuned starts
+from the testbed's settings instead (minibatches of 200, lr 1e-3, weight decay 0.05, the rate
+cut to 0.3x after 200 epochs without improvement, patience 600, at most 6,000 epochs).
 
 Writes MODEL.safetensors and MODEL.json (layers, normalisation, N, dataset hash, weights hash,
 the training config and test errors). --from continues from a model (its layers and
 normalisation are kept). The last line printed is JSON: test MAE per output (px), the split's
 sizes, epochs run.";
+
+/// Named training settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Recipe {
+    /// The original code's: `TrainConfig::default()`.
+    Paper,
+    /// The testbed's: `TrainConfig::tuned()`.
+    Tuned,
+}
 
 /// Arguments of `sandservo train`.
 #[derive(Debug, clap::Args)]
@@ -38,6 +49,11 @@ pub struct Args {
     /// The model to write (`MODEL.safetensors`; `MODEL.json` goes beside it).
     #[arg(long, value_name = "MODEL.safetensors")]
     pub out: PathBuf,
+    /// Starting point of the training settings, which the flags below override: `paper`, the
+    /// original code's (full-batch Adam, lr 1e-4, 25,000 epochs); `tuned`, the testbed's
+    /// (minibatches, weight decay, a reduce-on-plateau schedule: better on the human data).
+    #[arg(long, value_enum, default_value_t = Recipe::Paper)]
+    pub recipe: Recipe,
     /// Epochs at most (original code: 25,000).
     #[arg(long)]
     pub epochs: Option<usize>,
@@ -92,7 +108,10 @@ pub fn run(args: &Args) -> Result<()> {
             args.out.display()
         );
     }
-    let mut config = TrainConfig::default();
+    let mut config = match args.recipe {
+        Recipe::Paper => TrainConfig::default(),
+        Recipe::Tuned => TrainConfig::tuned(),
+    };
     if let Some(e) = args.epochs {
         config.epochs = e;
     }
