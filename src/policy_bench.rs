@@ -21,7 +21,7 @@ use sandservo_scenes::{PushStrategy, Scene, TerminationRule};
 use serde::{Deserialize, Serialize};
 
 use crate::experiment::{Experiment, folder_name};
-use crate::report;
+use crate::report::{self, serde_name};
 use crate::truth::TruthRecord;
 
 const TABLE_TEMPLATE: &str = include_str!("report/policy_table.html");
@@ -89,12 +89,11 @@ pub struct RunRow {
 
 impl RunRow {
     fn new(summary: &RunSummary, truth: Option<&TruthRecord>) -> Self {
-        let lower = |v: serde_json::Value| v.as_str().map(str::to_owned).unwrap_or_default();
         RunRow {
             scene: summary.scene.clone(),
-            strategy: lower(serde_json::to_value(summary.strategy).unwrap_or_default()),
+            strategy: serde_name(&summary.strategy),
             seed: summary.seed,
-            termination: lower(serde_json::to_value(summary.termination.rule).unwrap_or_default()),
+            termination: serde_name(&summary.termination.rule),
             k_end: summary.termination.k,
             actions: summary.actions.len(),
             first_error: summary.errors.first().copied().unwrap_or(f64::NAN),
@@ -165,14 +164,7 @@ pub struct TableRow {
 pub fn table(rows: &[RunRow], bench: &PolicyBench) -> Vec<TableRow> {
     let mut groups: BTreeMap<(usize, usize), Vec<&RunRow>> = BTreeMap::new();
     let scene_index = |name: &str| bench.scenes.iter().position(|s| s.name == name);
-    let strategy_index = |name: &str| {
-        bench.strategies.iter().position(|s| {
-            serde_json::to_value(s)
-                .ok()
-                .and_then(|v| v.as_str().map(|v| v == name))
-                .unwrap_or(false)
-        })
-    };
+    let strategy_index = |name: &str| bench.strategies.iter().position(|s| serde_name(s) == name);
     for r in rows {
         let key = (
             scene_index(&r.scene).unwrap_or(usize::MAX),
@@ -236,10 +228,7 @@ impl PolicyBench {
 
     /// The folder of a cell's run.
     pub fn cell_dir(&self, cell: &Cell) -> PathBuf {
-        let strategy = serde_json::to_value(cell.strategy)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_else(|| "strategy".into());
+        let strategy = serde_name(&cell.strategy);
         self.out
             .join(folder_name(&self.scenes[cell.scene].name))
             .join(format!("{strategy}-s{}", cell.seed))

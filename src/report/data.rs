@@ -67,7 +67,8 @@ pub struct RunReportData {
     pub sim_s: f64,
 }
 
-fn lower<T: Serialize>(v: &T) -> String {
+/// The name an enum value has in the run records (its serde name: `max`, `strict`, ...).
+pub fn serde_name<T: Serialize>(v: &T) -> String {
     serde_json::to_value(v)
         .ok()
         .and_then(|v| v.as_str().map(str::to_owned))
@@ -102,7 +103,7 @@ impl RunReportData {
                 Some(ActionRow {
                     k: it.k,
                     kind: kind.into(),
-                    strategy: a.strategy.as_ref().map(lower),
+                    strategy: a.strategy.as_ref().map(serde_name),
                     from_px,
                     to_px,
                     clipped: a.clipped,
@@ -115,12 +116,12 @@ impl RunReportData {
             .collect();
         RunReportData {
             scene: summary.scene.clone(),
-            strategy: lower(&summary.strategy),
+            strategy: serde_name(&summary.strategy),
             seed: summary.seed,
-            termination_rule: lower(&t.rule),
+            termination_rule: serde_name(&t.rule),
             termination: format!(
                 "{} at k = {}: {}",
-                lower(&summary.termination.rule),
+                serde_name(&summary.termination.rule),
                 summary.termination.k,
                 summary.termination.detail
             ),
@@ -130,7 +131,7 @@ impl RunReportData {
             rules_fired: summary
                 .rules_fired
                 .iter()
-                .map(|f| (lower(&f.rule), f.k))
+                .map(|f| (serde_name(&f.rule), f.k))
                 .collect(),
             iou: truth
                 .map(|t| t.iou_per_iteration.clone())

@@ -21,7 +21,7 @@ use anyhow::{Context, Result};
 use sandservo_controller::shaping::{RunSummary, write_atomic};
 
 use crate::truth::TruthRecord;
-pub use data::{ActionRow, RunReportData};
+pub use data::{ActionRow, RunReportData, serde_name};
 
 /// Every file of a run's report starts with this, so that the output folder's rules
 /// (`shaping::folder`) know them as run files.
