@@ -11,5 +11,6 @@ out="${1:-runs/push_c_letter}"
 # The script's own report folder: a rerun replaces the earlier run whole (never mixes them).
 "$bin" run scenes/letters/push_c_letter.toml --out "$out" --overwrite
 echo
-echo "report: $out/summary.json (e_k, actions, termination), $out/truth.json (ground truth),"
+echo "report: $out/report.html (open it: the image strip, e_k and the ground truth against k),"
+echo "        $out/summary.json (e_k, actions, termination), $out/truth.json (ground truth),"
 echo "        $out/iter_XXX.png (I_k), $out/desired.png (I*), $out/events.jsonl"
