@@ -1,0 +1,52 @@
+//! Every built-in scene loads, builds and makes its desired image `I*`; the same seed makes the
+//! same `I*` bit for bit (and the same ground truth), and `I*` differs from the initial image.
+
+use sandservo::scenes::{Scene, builtin};
+use sandservo::sim::SimConfig;
+use sandservo::sim::SimError;
+use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
+use sandservo::sim::scenario::{self, Scenario};
+
+fn prepare(scene: &Scene) -> Option<Scenario> {
+    match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
+        Ok(s) => Some(s),
+        Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
+            if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
+        {
+            eprintln!("skipped: {e}");
+            None
+        }
+        Err(e) => panic!("scene {}: {e}", scene.name),
+    }
+}
+
+#[test]
+fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
+    let names: Vec<&str> = builtin().iter().map(|b| b.name).collect();
+    assert!(!names.is_empty());
+    for name in names {
+        let scene = Scene::builtin(name).expect("built in");
+        let Some(mut a) = prepare(&scene) else {
+            return;
+        };
+        let b = prepare(&scene).expect("prepared once, prepared twice");
+        assert!(
+            a.desired.as_raw() == b.desired.as_raw(),
+            "{name}: the same seed gives another I*"
+        );
+        assert_eq!(
+            a.desired_heightmap.as_ref().map(|h| &h.height_m),
+            b.desired_heightmap.as_ref().map(|h| &h.height_m),
+            "{name}: the same seed gives another desired state"
+        );
+        let initial = a.renderer.render(&a.world.view()).expect("renders").rgb;
+        let changed = initial
+            .as_raw()
+            .iter()
+            .zip(a.desired.as_raw())
+            .filter(|(x, y)| x.abs_diff(**y) > 30)
+            .count();
+        eprintln!("{name}: {changed} channel values differ by > 30 between I_1 and I*");
+        assert!(changed > 1000, "{name}: I* looks like the initial image");
+    }
+}
