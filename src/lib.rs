@@ -12,6 +12,7 @@
 //! - [`realism`]: how close the simulated camera is to the real one.
 //! - [`truth`]: ground truth measured beside a closed-loop run.
 //! - [`report`]: a run's report page, charts and image strip.
+//! - [`suite`]: the paper's experiments as one suite, with its report.
 
 pub use sandservo_controller as controller;
 pub use sandservo_learn as learn;
@@ -24,4 +25,5 @@ pub mod models;
 pub mod policy_bench;
 pub mod realism;
 pub mod report;
+pub mod suite;
 pub mod truth;

@@ -36,6 +36,8 @@ enum Command {
     Report(cli::report::Args),
     /// Push strategies against each other on scenes over seeds, in parallel: a table.
     BenchPolicies(cli::bench_policies::Args),
+    /// The paper's experiments in one command, with the suite report.
+    Suite(cli::suite::Args),
 }
 
 fn main() -> Result<()> {
@@ -51,5 +53,6 @@ fn main() -> Result<()> {
         Command::Demos(args) => cli::demos::run(&args),
         Command::Report(args) => cli::report::run(&args),
         Command::BenchPolicies(args) => cli::bench_policies::run(&args),
+        Command::Suite(args) => cli::suite::run(&args),
     }
 }

@@ -454,6 +454,29 @@ const BUILTINS: &[BuiltinScene] = &[
     },
 ];
 
+/// The paper's letters as candidate scenes (issue 11): full-size flat beds shaped toward the
+/// real C, E and Σ by scripted pushes. Not built in (their pushed contours are rougher than
+/// the real ones on some packings), but embedded so that suites run them from any folder.
+const LETTER_CANDIDATES: &[BuiltinScene] = &[
+    BuiltinScene {
+        name: "push_c_letter",
+        toml: include_str!("../letters/push_c_letter.toml"),
+    },
+    BuiltinScene {
+        name: "push_e_letter",
+        toml: include_str!("../letters/push_e_letter.toml"),
+    },
+    BuiltinScene {
+        name: "push_sigma_letter",
+        toml: include_str!("../letters/push_sigma_letter.toml"),
+    },
+];
+
+/// The letter candidates, C, E, Σ.
+pub fn letter_candidates() -> &'static [BuiltinScene] {
+    LETTER_CANDIDATES
+}
+
 /// Largest scene file read, bytes (4 MiB: a scene is a page of TOML; its longest lists, the
 /// scripted actions and the workspace polygon, are a few hundred lines).
 pub const MAX_SCENE_FILE_BYTES: u64 = 4 << 20;
@@ -524,6 +547,22 @@ impl Scene {
                         .join(", "),
                 })?;
         Scene::from_toml_str(b.toml, Path::new(&format!("builtin:{}", b.name)))
+    }
+
+    /// A letter candidate by name (`push_c_letter`, `push_e_letter`, `push_sigma_letter`).
+    pub fn letter_candidate(name: &str) -> Result<Scene, SceneError> {
+        let b = LETTER_CANDIDATES
+            .iter()
+            .find(|b| b.name == name)
+            .ok_or_else(|| SceneError::UnknownScene {
+                name: name.to_string(),
+                known: LETTER_CANDIDATES
+                    .iter()
+                    .map(|b| b.name)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })?;
+        Scene::from_toml_str(b.toml, Path::new(&format!("letters:{}", b.name)))
     }
 
     /// A built-in scene name, or else a path to a scene file.

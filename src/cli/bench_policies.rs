@@ -92,6 +92,40 @@ pub fn run(args: &Args) -> Result<()> {
         model: args.model.clone(),
         out: args.out.clone(),
     };
+    let (rows, failures, stop) = run_all(&bench, jobs)?;
+    let table = bench.write_tables(&rows)?;
+    print!("{}", format_table(&table));
+    println!(
+        "tables: {} (runs.csv, table.csv, table.json, table.html)",
+        bench.out.display()
+    );
+    if let Some(signal) = stop.requested() {
+        eprintln!("interrupted (signal {signal}): the finished runs are kept and tabulated");
+        std::process::exit(128 + i32::try_from(signal).unwrap_or(0));
+    }
+    if !failures.is_empty() {
+        bail!(
+            "{} of {} runs failed:\n{}",
+            failures.len(),
+            bench.cells().len(),
+            failures.join("\n")
+        );
+    }
+    Ok(())
+}
+
+/// Runs every cell of `bench`, `jobs` at a time, with a bar per running experiment, an
+/// overall bar and a line per finished run; Ctrl-C / SIGTERM stop the running ones cleanly.
+/// Returns the finished runs' rows, the failures, and the stop request (to tell whether a
+/// signal came).
+pub fn run_all(
+    bench: &PolicyBench,
+    jobs: usize,
+) -> Result<(
+    Vec<sandservo::policy_bench::RunRow>,
+    Vec<String>,
+    StopRequest,
+)> {
     set_opencv_threads(1)?;
     let stop = StopRequest::new();
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -164,24 +198,6 @@ pub fn run(args: &Args) -> Result<()> {
             .collect()
     });
     overall.finish_and_clear();
-    let table = bench.write_tables(&rows)?;
-    print!("{}", format_table(&table));
-    println!(
-        "tables: {} (runs.csv, table.csv, table.json, table.html)",
-        bench.out.display()
-    );
     let failures = failures.into_inner().unwrap_or_default();
-    if let Some(signal) = stop.requested() {
-        eprintln!("interrupted (signal {signal}): the finished runs are kept and tabulated");
-        std::process::exit(128 + i32::try_from(signal).unwrap_or(0));
-    }
-    if !failures.is_empty() {
-        bail!(
-            "{} of {} runs failed:\n{}",
-            failures.len(),
-            cells.len(),
-            failures.join("\n")
-        );
-    }
-    Ok(())
+    Ok((rows, failures, stop))
 }

@@ -14,6 +14,7 @@ pub mod render;
 pub mod report;
 pub mod run;
 pub mod scenes;
+pub mod suite;
 pub mod train;
 pub mod vision;
 

@@ -1,0 +1,416 @@
+//! The paper's experiments as one suite (`sandservo suite paper`): the pushing experiments
+//! (the C, the E and the Σ, each with the maximum, average and learned strategies) run over
+//! seeds in parallel as a [`PolicyBench`], then a suite report: the paper's pushing figure
+//! (`e_k` per shape and strategy, mean over seeds), the aggregate `e_k` per strategy, the
+//! final-errors table, and each of the paper's pushing findings next to what the testbed
+//! measured, with a verdict computed from the numbers.
+//!
+//! The tapping and push+tap experiments are not in the suite yet (their scenes are not built):
+//! the report says so next to those findings instead of judging them.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, anyhow};
+use plotters::prelude::*;
+use sandservo_controller::shaping::write_atomic;
+use sandservo_scenes::{PushStrategy, Scene};
+use serde::{Deserialize, Serialize};
+
+use crate::policy_bench::{MeanStd, PolicyBench, TableRow};
+use crate::report::{self, serde_name};
+
+const TEMPLATE: &str = include_str!("report/suite_report.html");
+
+/// The suite's pushing scenes: the paper's letters (issue 11's candidates).
+pub fn paper_push_scenes() -> Result<Vec<Scene>> {
+    ["push_c_letter", "push_e_letter", "push_sigma_letter"]
+        .iter()
+        .map(|n| Scene::letter_candidate(n).with_context(|| format!("letter scene {n}")))
+        .collect()
+}
+
+/// The paper's three push strategies, in the paper's order.
+pub const PAPER_STRATEGIES: [PushStrategy; 3] = [
+    PushStrategy::Max,
+    PushStrategy::Average,
+    PushStrategy::Learned,
+];
+
+/// `e_k` of every run of one scene and strategy, and their mean per `k`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Curve {
+    /// Scene name.
+    pub scene: String,
+    /// Push strategy.
+    pub strategy: String,
+    /// Each run's `e_1..e_K` (as logged), by seed.
+    pub runs: Vec<Vec<f64>>,
+    /// Mean and std over the runs at each `k` (runs that ended earlier do not count there).
+    pub mean: Vec<MeanStd>,
+}
+
+/// One of the paper's findings next to the testbed's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Finding {
+    /// What the paper found.
+    pub paper: String,
+    /// What the testbed measured.
+    pub testbed: String,
+    /// Whether they agree (`None`: not measured here).
+    pub agrees: Option<bool>,
+}
+
+/// Everything the suite report shows (`suite_data.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteData {
+    /// Seeds run.
+    pub seeds: Vec<u64>,
+    /// One curve per scene and strategy.
+    pub curves: Vec<Curve>,
+    /// Per strategy, mean ± std of `e_k` over every scene and seed.
+    pub aggregate: Vec<(String, Vec<MeanStd>)>,
+    /// The benchmark table (final errors, iterations, IoU, times).
+    pub table: Vec<TableRow>,
+    /// The paper's findings, compared.
+    pub findings: Vec<Finding>,
+}
+
+fn mean_per_k(runs: &[Vec<f64>]) -> Vec<MeanStd> {
+    let len = runs.iter().map(Vec::len).max().unwrap_or(0);
+    (0..len)
+        .filter_map(|k| MeanStd::of(runs.iter().filter_map(|r| r.get(k).copied())))
+        .collect()
+}
+
+/// Reads every cell's `e_k` back from its folder and builds the curves, in the bench's order.
+pub fn curves(bench: &PolicyBench) -> Result<Vec<Curve>> {
+    let mut by: BTreeMap<(usize, usize), Curve> = BTreeMap::new();
+    for cell in bench.cells() {
+        let dir = bench.cell_dir(&cell);
+        let (summary, _) = report::read_run(&dir)?;
+        let si = bench
+            .strategies
+            .iter()
+            .position(|s| *s == cell.strategy)
+            .unwrap_or(usize::MAX);
+        let c = by.entry((cell.scene, si)).or_insert_with(|| Curve {
+            scene: bench.scenes[cell.scene].name.clone(),
+            strategy: serde_name(&cell.strategy),
+            runs: Vec::new(),
+            mean: Vec::new(),
+        });
+        c.runs.push(summary.errors);
+    }
+    let mut out: Vec<Curve> = by.into_values().collect();
+    for c in &mut out {
+        c.mean = mean_per_k(&c.runs);
+    }
+    Ok(out)
+}
+
+fn final_mean(c: &Curve) -> Option<f64> {
+    c.mean.last().map(|m| m.mean)
+}
+
+/// The mean drop of `e_k` over the first three pushes (`e_1 - e_4`, or to the last `k` of a
+/// shorter run): the initial slope the paper compares.
+fn initial_drop(c: &Curve) -> Option<f64> {
+    let first = c.mean.first()?.mean;
+    let at = c.mean.get(3).or_else(|| c.mean.last())?.mean;
+    Some(first - at)
+}
+
+/// The paper's pushing findings (Sect. 8.1 and the last figure) against the curves.
+pub fn findings(curves: &[Curve]) -> Vec<Finding> {
+    let mut scenes: Vec<&str> = Vec::new();
+    for c in curves {
+        if !scenes.contains(&c.scene.as_str()) {
+            scenes.push(&c.scene);
+        }
+    }
+    let of = |scene: &str, strategy: &str| {
+        curves
+            .iter()
+            .find(|c| c.scene == scene && c.strategy == strategy)
+    };
+    let mut out = Vec::new();
+    // Maximum ends lowest; average is worst.
+    let mut lowest_all = true;
+    let mut worst_all = true;
+    let mut text = Vec::new();
+    let mut compared = false;
+    for s in &scenes {
+        let finals: Vec<(&str, f64)> = ["max", "average", "learned"]
+            .iter()
+            .filter_map(|st| Some((*st, final_mean(of(s, st)?)?)))
+            .collect();
+        if finals.len() < 2 {
+            continue;
+        }
+        compared = true;
+        let min = finals.iter().map(|f| f.1).fold(f64::INFINITY, f64::min);
+        let max = finals.iter().map(|f| f.1).fold(f64::NEG_INFINITY, f64::max);
+        let get = |st: &str| finals.iter().find(|f| f.0 == st).map(|f| f.1);
+        lowest_all &= get("max").is_some_and(|v| v <= min);
+        worst_all &= get("average").is_some_and(|v| v >= max);
+        text.push(format!(
+            "{s}: {}",
+            finals
+                .iter()
+                .map(|(st, v)| format!("{st} {v:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let finals_text = text.join("; ");
+    out.push(Finding {
+        paper: "The maximum strategy ends lowest (final e: E 0.42, Σ 0.27).".into(),
+        testbed: format!("final e_k, mean over seeds: {finals_text}"),
+        agrees: compared.then_some(lowest_all),
+    });
+    // Learned has the steepest initial slope.
+    let mut steepest_all = true;
+    let mut slopes = Vec::new();
+    let mut compared = false;
+    for s in &scenes {
+        let drops: Vec<(&str, f64)> = ["max", "average", "learned"]
+            .iter()
+            .filter_map(|st| Some((*st, initial_drop(of(s, st)?)?)))
+            .collect();
+        if drops.len() < 2 {
+            continue;
+        }
+        compared = true;
+        let best = drops.iter().map(|d| d.1).fold(f64::NEG_INFINITY, f64::max);
+        steepest_all &= drops.iter().any(|d| d.0 == "learned" && d.1 >= best);
+        slopes.push(format!(
+            "{s}: {}",
+            drops
+                .iter()
+                .map(|(st, v)| format!("{st} {v:+.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    out.push(Finding {
+        paper: "The learned strategy has the steepest initial slope.".into(),
+        testbed: format!(
+            "drop of e over the first three pushes (e_1 - e_4; to the last e of a shorter run), mean over seeds: {}",
+            slopes.join("; ")
+        ),
+        agrees: compared.then_some(steepest_all),
+    });
+    out.push(Finding {
+        paper: "The average strategy is the worst.".into(),
+        testbed: format!("final e_k, mean over seeds: {finals_text}"),
+        agrees: (!text.is_empty()).then_some(worst_all),
+    });
+    for paper in [
+        "Tapping alone does not lower e_k.",
+        "Push + tap lowers e_k by more than 0.2.",
+        "The relaxed rule stops PT1 at k = 15 (e = 0.29) and PT2 at k = 8 (e = 0.34), where the \
+         strict rule would have stopped at k = 7 and k = 3.",
+    ] {
+        out.push(Finding {
+            paper: paper.into(),
+            testbed: "not run: the tapping and push+tap scenes are not built yet (issue 14)".into(),
+            agrees: None,
+        });
+    }
+    out
+}
+
+fn plot_err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("drawing {what}: {e}")
+}
+
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(200, 30, 30),
+    RGBColor(30, 90, 200),
+    RGBColor(20, 150, 40),
+];
+
+fn colour(strategy: &str) -> RGBColor {
+    match strategy {
+        "max" => COLOURS[0],
+        "average" => COLOURS[1],
+        _ => COLOURS[2],
+    }
+}
+
+/// One panel per scene: mean `e_k` per strategy against `k`.
+fn push_figure(curves: &[Curve], path: &Path) -> Result<()> {
+    let what = path.display().to_string();
+    let mut scenes: Vec<&str> = Vec::new();
+    for c in curves {
+        if !scenes.contains(&c.scene.as_str()) {
+            scenes.push(&c.scene);
+        }
+    }
+    let n = scenes.len().max(1) as u32;
+    let root = BitMapBackend::new(path, (420 * n, 380)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err(&what))?;
+    let panels = root.split_evenly((1, n as usize));
+    let all = curves.iter().flat_map(|c| c.mean.iter().map(|m| m.mean));
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (lo, hi) = if lo.is_finite() {
+        let pad = ((hi - lo) * 0.08).max(0.005);
+        (lo - pad, hi + pad)
+    } else {
+        (0.0, 1.0)
+    };
+    for (panel, scene) in panels.iter().zip(&scenes) {
+        let kmax = curves
+            .iter()
+            .filter(|c| c.scene == *scene)
+            .map(|c| c.mean.len() as u32)
+            .max()
+            .unwrap_or(2)
+            .max(2);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(*scene, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(1u32..kmax, lo..hi)
+            .map_err(plot_err(&what))?;
+        chart
+            .configure_mesh()
+            .x_desc("k")
+            .y_desc("e_k")
+            .draw()
+            .map_err(plot_err(&what))?;
+        for c in curves.iter().filter(|c| c.scene == *scene) {
+            let col = colour(&c.strategy);
+            let pts: Vec<(u32, f64)> = (1u32..).zip(c.mean.iter().map(|m| m.mean)).collect();
+            chart
+                .draw_series(LineSeries::new(pts, col.stroke_width(2)))
+                .map_err(plot_err(&what))?
+                .label(c.strategy.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(plot_err(&what))?;
+    }
+    root.present().map_err(plot_err(&what))?;
+    Ok(())
+}
+
+/// Per strategy, the mean `e_k` over scenes and seeds with a ±1 std band (dashed).
+fn aggregate_figure(aggregate: &[(String, Vec<MeanStd>)], path: &Path) -> Result<()> {
+    let what = path.display().to_string();
+    let root = BitMapBackend::new(path, (720, 400)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err(&what))?;
+    let kmax = aggregate
+        .iter()
+        .map(|a| a.1.len() as u32)
+        .max()
+        .unwrap_or(2)
+        .max(2);
+    let vals = aggregate
+        .iter()
+        .flat_map(|a| a.1.iter().flat_map(|m| [m.mean - m.std, m.mean + m.std]));
+    let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (lo, hi) = if lo.is_finite() {
+        (lo - 0.005, hi + 0.005)
+    } else {
+        (0.0, 1.0)
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "e_k over every pushing setup and seed (mean ± std)",
+            ("sans-serif", 18),
+        )
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(1u32..kmax, lo..hi)
+        .map_err(plot_err(&what))?;
+    chart
+        .configure_mesh()
+        .x_desc("k")
+        .y_desc("e_k")
+        .draw()
+        .map_err(plot_err(&what))?;
+    for (strategy, ms) in aggregate {
+        let col = colour(strategy);
+        let mean: Vec<(u32, f64)> = (1u32..).zip(ms.iter().map(|m| m.mean)).collect();
+        chart
+            .draw_series(LineSeries::new(mean, col.stroke_width(2)))
+            .map_err(plot_err(&what))?
+            .label(strategy.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        for sign in [-1.0, 1.0] {
+            let band: Vec<(u32, f64)> = (1u32..)
+                .zip(ms.iter().map(|m| m.mean + sign * m.std))
+                .collect();
+            chart
+                .draw_series(DashedLineSeries::new(
+                    band,
+                    4,
+                    4,
+                    col.mix(0.6).stroke_width(1),
+                ))
+                .map_err(plot_err(&what))?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(plot_err(&what))?;
+    root.present().map_err(plot_err(&what))?;
+    Ok(())
+}
+
+/// Writes the suite report (`suite.html`, `suite_push.png`, `suite_aggregate.png`,
+/// `suite_data.json`) into the bench's folder, after its runs and tables.
+pub fn write_suite_report(bench: &PolicyBench, table: Vec<TableRow>) -> Result<SuiteData> {
+    let curves = curves(bench)?;
+    let mut aggregate = Vec::new();
+    for st in &bench.strategies {
+        let name = serde_name(st);
+        let runs: Vec<Vec<f64>> = curves
+            .iter()
+            .filter(|c| c.strategy == name)
+            .flat_map(|c| c.runs.iter().cloned())
+            .collect();
+        aggregate.push((name, mean_per_k(&runs)));
+    }
+    let data = SuiteData {
+        seeds: bench.seeds.clone(),
+        findings: findings(&curves),
+        curves,
+        aggregate,
+        table,
+    };
+    let out = &bench.out;
+    push_figure(&data.curves, &out.join("suite_push.png"))?;
+    aggregate_figure(&data.aggregate, &out.join("suite_aggregate.png"))?;
+    let path = out.join("suite_data.json");
+    write_atomic(&path, serde_json::to_string_pretty(&data)?.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
+    let mut env = minijinja::Environment::new();
+    env.add_template("suite_report.html", TEMPLATE)
+        .context("the suite template")?;
+    let html = env
+        .get_template("suite_report.html")
+        .context("the suite template")?
+        .render(minijinja::context! { data => minijinja::value::Serde(&data) })
+        .context("rendering the suite page")?;
+    let page = out.join("suite.html");
+    write_atomic(&page, html.as_bytes()).with_context(|| format!("writing {}", page.display()))?;
+    Ok(data)
+}

@@ -1,0 +1,139 @@
+//! `sandservo suite paper` on small scenes (two seeds, two iterations): the suite report's
+//! files exist, its plotted curves are the runs' logged `e_k` (read back from the plot's data
+//! file, not pixels), every finding has a verdict or says why not, and the page renders in
+//! headless Chromium with every image loaded.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
+use sandservo::suite::SuiteData;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sandservo-suite-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn a_small_suite_writes_its_report_with_the_logged_numbers() {
+    let test = "a_small_suite_writes_its_report_with_the_logged_numbers";
+    let out = scratch("small");
+    let run = Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .args([
+            "suite",
+            "paper",
+            "--seeds",
+            "2",
+            "--max-iters",
+            "2",
+            "--push-scenes",
+            "push_small",
+            "--jobs",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .expect("sandservo runs");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    if !run.status.success() {
+        let required = std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1");
+        if stderr.contains("no wgpu adapter") && !required {
+            eprintln!("{test}: skipped: {stderr}");
+            return;
+        }
+        panic!("{test}: {stderr}");
+    }
+    for f in [
+        "suite.html",
+        "suite_push.png",
+        "suite_aggregate.png",
+        "table.html",
+        "runs.csv",
+    ] {
+        assert!(out.join(f).exists(), "{test}: {f}");
+    }
+    let data: SuiteData =
+        serde_json::from_value(json(&out.join("suite_data.json"))).expect("suite_data.json");
+    assert_eq!(data.seeds, vec![1, 2]);
+    assert_eq!(data.curves.len(), 3, "{test}: one curve per strategy");
+    for c in &data.curves {
+        assert_eq!(c.runs.len(), 2, "{test}: two seeds");
+        for (seed, run) in (1..=2).zip(&c.runs) {
+            let dir = out
+                .join("push_small")
+                .join(format!("{}-s{seed}", c.strategy));
+            let logged: Vec<f64> =
+                serde_json::from_value(json(&dir.join("summary.json"))["errors"].clone())
+                    .expect("errors");
+            assert_eq!(run, &logged, "{test}: {} seed {seed}", c.strategy);
+        }
+        assert_eq!(c.mean.len(), 3, "{test}: e_1..e_3");
+        for (k, m) in c.mean.iter().enumerate() {
+            let want = (c.runs[0][k] + c.runs[1][k]) / 2.0;
+            assert!(
+                (m.mean - want).abs() < 1e-12,
+                "{test}: mean at k = {}",
+                k + 1
+            );
+        }
+    }
+    assert_eq!(data.aggregate.len(), 3);
+    // Every finding is judged from the numbers or says why it is not.
+    assert!(data.findings.len() >= 6);
+    for f in &data.findings {
+        assert!(!f.testbed.is_empty(), "{test}: {f:?}");
+        if f.agrees.is_none() {
+            assert!(f.testbed.contains("not"), "{test}: {f:?}");
+        }
+    }
+    assert!(data.findings.iter().take(3).all(|f| f.agrees.is_some()));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("suite report:"), "{test}: {stdout}");
+
+    let browser = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .iter()
+        .map(PathBuf::from)
+        .find(|p| p.exists());
+    match browser {
+        Some(b) => {
+            let profile = scratch("profile");
+            let page = out.join("suite.html").canonicalize().expect("path");
+            let o = Command::new(b)
+                .args([
+                    "--headless",
+                    "--no-sandbox",
+                    "--disable-gpu",
+                    "--disable-quic",
+                    "--no-first-run",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--disable-sync",
+                    "--virtual-time-budget=5000",
+                    "--dump-dom",
+                ])
+                .arg(format!("--user-data-dir={}", profile.display()))
+                .arg(format!("file://{}", page.display()))
+                .output()
+                .expect("chromium runs");
+            let _ = std::fs::remove_dir_all(&profile);
+            let dom = String::from_utf8_lossy(&o.stdout);
+            assert!(dom.contains("The paper's experiments"), "{test}: rendered");
+            assert!(
+                dom.contains("data-images-loaded=\"2/2\""),
+                "{test}: images: {dom:.400}"
+            );
+        }
+        None if std::env::var("SANDSERVO_REQUIRE_BROWSER").is_ok_and(|v| v == "1") => {
+            panic!("{test}: no Chromium (scripts/setup.sh installs it)")
+        }
+        None => eprintln!("{test}: browser check skipped: no Chromium"),
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
