@@ -209,6 +209,36 @@ pub enum CellResult {
 }
 
 impl PolicyBench {
+    /// Refuses a benchmark whose cells would share a folder (two scenes of one folder name,
+    /// a strategy or seed twice) or that has no cell.
+    pub fn validate(&self) -> Result<()> {
+        if self.scenes.is_empty() || self.strategies.is_empty() || self.seeds.is_empty() {
+            bail!("a benchmark needs at least one scene, one strategy and one seed");
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for s in &self.scenes {
+            if !seen.insert(folder_name(&s.name)) {
+                bail!(
+                    "scene `{}` is listed twice (or two scenes share the folder name `{}`): \
+                     their runs would share folders",
+                    s.name,
+                    folder_name(&s.name)
+                );
+            }
+        }
+        for (i, st) in self.strategies.iter().enumerate() {
+            if self.strategies[..i].contains(st) {
+                bail!("strategy `{}` is listed twice", serde_name(st));
+            }
+        }
+        for (i, seed) in self.seeds.iter().enumerate() {
+            if self.seeds[..i].contains(seed) {
+                bail!("seed {seed} is listed twice");
+            }
+        }
+        Ok(())
+    }
+
     /// Every cell, scene-major.
     pub fn cells(&self) -> Vec<Cell> {
         let mut cells = Vec::new();

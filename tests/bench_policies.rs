@@ -148,6 +148,7 @@ fn bad_flags_are_refused_before_any_sand_is_built() {
     for (extra, needle) in [
         (&["--seeds", "0"][..], "--seeds 0"),
         (&["--jobs", "0"][..], "--jobs 0"),
+        (&["--strategies", "max,max"][..], "listed twice"),
     ] {
         let t = Instant::now();
         let o = Command::new(env!("CARGO_BIN_EXE_sandservo"))
@@ -168,5 +169,18 @@ fn bad_flags_are_refused_before_any_sand_is_built() {
         .expect("runs");
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no_such_scene"));
+    // The same scene twice would run two experiments into one folder.
+    let o = Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .args([
+            "bench-policies",
+            "--scenes",
+            "push_small,push_small",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .expect("runs");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("listed twice"));
     assert!(!out.exists(), "nothing written");
 }

@@ -126,6 +126,7 @@ pub fn run_all(
     Vec<String>,
     StopRequest,
 )> {
+    bench.validate()?;
     set_opencv_threads(1)?;
     let stop = StopRequest::new();
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
