@@ -371,7 +371,7 @@ impl PolicyBench {
             &self.out.join("table.json"),
             serde_json::to_string_pretty(&table)?.as_bytes(),
         )?;
-        let mut env = minijinja::Environment::new();
+        let mut env = report::templates()?;
         env.add_template("policy_table.html", TABLE_TEMPLATE)
             .context("the table template")?;
         let html = env

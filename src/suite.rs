@@ -11,13 +11,14 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result};
 use plotters::prelude::*;
 use sandservo_controller::shaping::write_atomic;
 use sandservo_scenes::{PushStrategy, Scene};
 use serde::{Deserialize, Serialize};
 
 use crate::policy_bench::{MeanStd, PolicyBench, TableRow};
+use crate::report::charts::plot_err;
 use crate::report::{self, serde_name};
 
 const TEMPLATE: &str = include_str!("report/suite_report.html");
@@ -221,10 +222,6 @@ pub fn findings(curves: &[Curve]) -> Vec<Finding> {
     out
 }
 
-fn plot_err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_ {
-    move |e| anyhow!("drawing {what}: {e}")
-}
-
 const COLOURS: [RGBColor; 3] = [
     RGBColor(200, 30, 30),
     RGBColor(30, 90, 200),
@@ -402,7 +399,7 @@ pub fn write_suite_report(bench: &PolicyBench, table: Vec<TableRow>) -> Result<S
     let path = out.join("suite_data.json");
     write_atomic(&path, serde_json::to_string_pretty(&data)?.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
-    let mut env = minijinja::Environment::new();
+    let mut env = report::templates()?;
     env.add_template("suite_report.html", TEMPLATE)
         .context("the suite template")?;
     let html = env

@@ -1,24 +1,10 @@
 //! Every built-in scene loads, builds and makes its desired image `I*`; the same seed makes the
 //! same `I*` bit for bit (and the same ground truth), and `I*` differs from the initial image.
 
-use sandservo::scenes::{Scene, builtin};
-use sandservo::sim::SimConfig;
-use sandservo::sim::SimError;
-use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
-use sandservo::sim::scenario::{self, Scenario};
+mod common;
 
-fn prepare(scene: &Scene) -> Option<Scenario> {
-    match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
-        Ok(s) => Some(s),
-        Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
-            if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
-        {
-            eprintln!("skipped: {e}");
-            None
-        }
-        Err(e) => panic!("scene {}: {e}", scene.name),
-    }
-}
+use common::prepare_or_skip as prepare;
+use sandservo::scenes::{Scene, builtin};
 
 #[test]
 fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {

@@ -2,14 +2,13 @@
 //! numbers (`report_data.json`) are the logged ones; `sandservo report` rebuilds the same;
 //! and the page renders in a real (headless) browser with every image loaded.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use sandservo::report::{REPORT_DATA, REPORT_HTML, RunReportData};
 use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
-
-/// CI sets this to 1: the browser check fails instead of skipping when Chromium is missing.
-const ENV_REQUIRE_BROWSER: &str = "SANDSERVO_REQUIRE_BROWSER";
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("sandservo-report-{name}-{}", std::process::id()));
@@ -31,43 +30,6 @@ fn image_sources(html: &str) -> Vec<String> {
             Some(rest[..rest.find('"')?].to_string())
         })
         .collect()
-}
-
-fn chromium() -> Option<PathBuf> {
-    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
-        .iter()
-        .map(PathBuf::from)
-        .find(|p| p.exists())
-}
-
-/// The page's DOM after load, from headless Chromium (the flags a closed network needs).
-fn dump_dom(browser: &Path, page: &Path) -> String {
-    let profile = scratch("chromium-profile");
-    let out = Command::new(browser)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--allow-file-access-from-files",
-            "--virtual-time-budget=5000",
-            "--dump-dom",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(format!("file://{}", page.display()))
-        .output()
-        .expect("chromium runs");
-    let _ = std::fs::remove_dir_all(&profile);
-    assert!(
-        out.status.success(),
-        "chromium: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 #[test]
@@ -158,24 +120,16 @@ fn a_run_writes_a_report_whose_plotted_numbers_are_the_logged_ones() {
     assert_eq!(std::fs::read(out.join(REPORT_DATA)).expect("data"), before);
 
     // The page renders in a real browser, every image loaded.
-    match chromium() {
-        Some(browser) => {
-            let page = out.join(REPORT_HTML).canonicalize().expect("path");
-            let dom = dump_dom(&browser, &page);
-            assert!(
-                dom.contains("<h1>push_small"),
-                "{test}: the page rendered: {dom:.300}"
-            );
-            let marker = format!("data-images-loaded=\"{0}/{0}\"", sources.len());
-            assert!(
-                dom.contains(&marker),
-                "{test}: {marker} not in the DOM: {dom:.500}"
-            );
-        }
-        None if std::env::var(ENV_REQUIRE_BROWSER).is_ok_and(|v| v == "1") => {
-            panic!("{test}: no Chromium (scripts/setup.sh installs it)")
-        }
-        None => eprintln!("{test}: browser check skipped: no Chromium"),
+    if let Some(dom) = common::dump_dom_or_skip(test, &out.join(REPORT_HTML)) {
+        assert!(
+            dom.contains("<h1>push_small"),
+            "{test}: the page rendered: {dom:.300}"
+        );
+        let marker = format!("data-images-loaded=\"{0}/{0}\"", sources.len());
+        assert!(
+            dom.contains(&marker),
+            "{test}: {marker} not in the DOM: {dom:.500}"
+        );
     }
     let _ = std::fs::remove_dir_all(&out);
 }

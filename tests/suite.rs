@@ -3,6 +3,8 @@
 //! file, not pixels), every finding has a verdict or says why not, and the page renders in
 //! headless Chromium with every image loaded.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -97,43 +99,12 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.contains("suite report:"), "{test}: {stdout}");
 
-    let browser = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
-        .iter()
-        .map(PathBuf::from)
-        .find(|p| p.exists());
-    match browser {
-        Some(b) => {
-            let profile = scratch("profile");
-            let page = out.join("suite.html").canonicalize().expect("path");
-            let o = Command::new(b)
-                .args([
-                    "--headless",
-                    "--no-sandbox",
-                    "--disable-gpu",
-                    "--disable-quic",
-                    "--no-first-run",
-                    "--disable-background-networking",
-                    "--disable-component-update",
-                    "--disable-sync",
-                    "--virtual-time-budget=5000",
-                    "--dump-dom",
-                ])
-                .arg(format!("--user-data-dir={}", profile.display()))
-                .arg(format!("file://{}", page.display()))
-                .output()
-                .expect("chromium runs");
-            let _ = std::fs::remove_dir_all(&profile);
-            let dom = String::from_utf8_lossy(&o.stdout);
-            assert!(dom.contains("The paper's experiments"), "{test}: rendered");
-            assert!(
-                dom.contains("data-images-loaded=\"2/2\""),
-                "{test}: images: {dom:.400}"
-            );
-        }
-        None if std::env::var("SANDSERVO_REQUIRE_BROWSER").is_ok_and(|v| v == "1") => {
-            panic!("{test}: no Chromium (scripts/setup.sh installs it)")
-        }
-        None => eprintln!("{test}: browser check skipped: no Chromium"),
+    if let Some(dom) = common::dump_dom_or_skip(test, &out.join("suite.html")) {
+        assert!(dom.contains("The paper's experiments"), "{test}: rendered");
+        assert!(
+            dom.contains("data-images-loaded=\"2/2\""),
+            "{test}: images: {dom:.400}"
+        );
     }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -12,7 +12,8 @@ use super::data::RunReportData;
 /// Chart size, px.
 const SIZE_PX: (u32, u32) = (720, 400);
 
-fn plot_err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_ {
+/// Turns a plotters error into one naming the file being drawn.
+pub(crate) fn plot_err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_ {
     move |e| anyhow!("drawing {what}: {e}")
 }
 

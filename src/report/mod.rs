@@ -39,6 +39,14 @@ pub const STRIP: &str = "report_strip.png";
 
 const TEMPLATE: &str = include_str!("run_report.html");
 
+/// The templates every report page shares (its parts, included by name).
+pub fn templates() -> Result<minijinja::Environment<'static>> {
+    let mut env = minijinja::Environment::new();
+    env.add_template("images_loaded.html", include_str!("images_loaded.html"))
+        .context("the report templates")?;
+    Ok(env)
+}
+
 /// The files a report wrote.
 #[derive(Debug, Clone)]
 pub struct ReportFiles {
@@ -101,7 +109,7 @@ pub fn write_run_report(
         images.push(strip_path);
     }
 
-    let mut env = minijinja::Environment::new();
+    let mut env = templates()?;
     env.add_template("run_report.html", TEMPLATE)
         .context("the report template")?;
     let page = env

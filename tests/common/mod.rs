@@ -1,0 +1,80 @@
+//! Helpers shared by the integration tests (each test file includes what it uses with
+//! `mod common;`).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sandservo::scenes::Scene;
+use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
+use sandservo::sim::scenario::{self, Scenario};
+use sandservo::sim::{SimConfig, SimError};
+
+/// CI sets this to 1: browser checks fail instead of skipping when Chromium is missing.
+pub const ENV_REQUIRE_BROWSER: &str = "SANDSERVO_REQUIRE_BROWSER";
+
+/// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
+/// require one; any other failure is a bug in the scene or the physics.
+pub fn prepare_or_skip(scene: &Scene) -> Option<Scenario> {
+    match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
+        Ok(s) => Some(s),
+        Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
+            if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
+        {
+            eprintln!("skipped: {e}");
+            None
+        }
+        Err(e) => panic!("scenario {}: {e}", scene.name),
+    }
+}
+
+/// Debian's Chromium, if installed.
+pub fn chromium() -> Option<PathBuf> {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .iter()
+        .map(PathBuf::from)
+        .find(|p| p.exists())
+}
+
+/// The page's DOM after load, from headless Chromium (with the flags a closed network needs),
+/// or `None` when Chromium is missing and CI does not require it.
+pub fn dump_dom_or_skip(test: &str, page: &Path) -> Option<String> {
+    let Some(browser) = chromium() else {
+        if std::env::var(ENV_REQUIRE_BROWSER).is_ok_and(|v| v == "1") {
+            panic!("{test}: no Chromium (scripts/setup.sh installs it)");
+        }
+        eprintln!("{test}: browser check skipped: no Chromium");
+        return None;
+    };
+    let page = page.canonicalize().expect("page path");
+    let profile = std::env::temp_dir().join(format!(
+        "sandservo-chromium-{}-{}",
+        test,
+        std::process::id()
+    ));
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--allow-file-access-from-files",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .expect("chromium runs");
+    let _ = std::fs::remove_dir_all(&profile);
+    assert!(
+        out.status.success(),
+        "{test}: chromium: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(String::from_utf8_lossy(&out.stdout).into_owned())
+}
