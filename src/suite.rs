@@ -411,3 +411,56 @@ pub fn write_suite_report(bench: &PolicyBench, table: Vec<TableRow>) -> Result<S
     write_atomic(&page, html.as_bytes()).with_context(|| format!("writing {}", page.display()))?;
     Ok(data)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(scene: &str, strategy: &str, e: &[f64]) -> Curve {
+        let runs = vec![e.to_vec()];
+        Curve {
+            scene: scene.into(),
+            strategy: strategy.into(),
+            mean: mean_per_k(&runs),
+            runs,
+        }
+    }
+
+    #[test]
+    fn findings_are_judged_from_the_curves() {
+        // Max ends lowest, learned drops fastest early, average ends highest: the paper's
+        // three pushing findings all hold.
+        let paper_like = vec![
+            curve("c", "max", &[0.70, 0.69, 0.68, 0.67, 0.60]),
+            curve("c", "average", &[0.70, 0.70, 0.69, 0.69, 0.66]),
+            curve("c", "learned", &[0.70, 0.66, 0.64, 0.63, 0.62]),
+        ];
+        let f = findings(&paper_like);
+        assert_eq!(f[0].agrees, Some(true), "{:?}", f[0]);
+        assert_eq!(f[1].agrees, Some(true), "{:?}", f[1]);
+        assert_eq!(f[2].agrees, Some(true), "{:?}", f[2]);
+        assert!(f[3..].iter().all(|f| f.agrees.is_none()));
+        // The opposite: average ends lowest, max drops fastest, learned ends highest.
+        let other = vec![
+            curve("c", "max", &[0.70, 0.60, 0.60, 0.60, 0.65]),
+            curve("c", "average", &[0.70, 0.69, 0.68, 0.67, 0.60]),
+            curve("c", "learned", &[0.70, 0.70, 0.70, 0.70, 0.70]),
+        ];
+        let f = findings(&other);
+        assert_eq!(
+            (f[0].agrees, f[1].agrees, f[2].agrees),
+            (Some(false), Some(false), Some(false))
+        );
+        assert!(f[0].testbed.contains("max 0.650"), "{}", f[0].testbed);
+    }
+
+    #[test]
+    fn mean_per_k_counts_only_the_runs_that_reached_k() {
+        let m = mean_per_k(&[vec![1.0, 2.0, 3.0], vec![3.0, 4.0]]);
+        assert_eq!(m.len(), 3);
+        assert!((m[0].mean - 2.0).abs() < 1e-12 && m[0].n == 2);
+        assert!((m[2].mean - 3.0).abs() < 1e-12 && m[2].n == 1 && m[2].std == 0.0);
+        assert!(MeanStd::of(std::iter::empty()).is_none());
+        assert!(MeanStd::of([f64::NAN]).is_none());
+    }
+}
