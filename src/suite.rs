@@ -122,91 +122,92 @@ fn initial_drop(c: &Curve) -> Option<f64> {
     Some(first - at)
 }
 
-/// The paper's pushing findings (Sect. 8.1 and the last figure) against the curves.
-pub fn findings(curves: &[Curve]) -> Vec<Finding> {
+/// Per scene (in the curves' order), each strategy's value of `metric`, for the scenes where
+/// at least two strategies have one.
+type ByScene<'a> = Vec<(&'a str, Vec<(&'static str, f64)>)>;
+
+fn by_scene<'a>(curves: &'a [Curve], metric: impl Fn(&Curve) -> Option<f64>) -> ByScene<'a> {
     let mut scenes: Vec<&str> = Vec::new();
     for c in curves {
         if !scenes.contains(&c.scene.as_str()) {
             scenes.push(&c.scene);
         }
     }
-    let of = |scene: &str, strategy: &str| {
-        curves
-            .iter()
-            .find(|c| c.scene == scene && c.strategy == strategy)
-    };
-    let mut out = Vec::new();
-    // Maximum ends lowest; average is worst.
-    let mut lowest_all = true;
-    let mut worst_all = true;
-    let mut text = Vec::new();
-    let mut compared = false;
-    for s in &scenes {
-        let finals: Vec<(&str, f64)> = ["max", "average", "learned"]
-            .iter()
-            .filter_map(|st| Some((*st, final_mean(of(s, st)?)?)))
-            .collect();
-        if finals.len() < 2 {
-            continue;
-        }
-        compared = true;
-        let min = finals.iter().map(|f| f.1).fold(f64::INFINITY, f64::min);
-        let max = finals.iter().map(|f| f.1).fold(f64::NEG_INFINITY, f64::max);
-        let get = |st: &str| finals.iter().find(|f| f.0 == st).map(|f| f.1);
-        lowest_all &= get("max").is_some_and(|v| v <= min);
-        worst_all &= get("average").is_some_and(|v| v >= max);
-        text.push(format!(
-            "{s}: {}",
-            finals
+    scenes
+        .into_iter()
+        .filter_map(|s| {
+            let values: Vec<(&'static str, f64)> = ["max", "average", "learned"]
                 .iter()
-                .map(|(st, v)| format!("{st} {v:.3}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-    }
-    let finals_text = text.join("; ");
-    out.push(Finding {
-        paper: "The maximum strategy ends lowest (final e: E 0.42, Σ 0.27).".into(),
-        testbed: format!("final e_k, mean over seeds: {finals_text}"),
-        agrees: compared.then_some(lowest_all),
-    });
-    // Learned has the steepest initial slope.
-    let mut steepest_all = true;
-    let mut slopes = Vec::new();
-    let mut compared = false;
-    for s in &scenes {
-        let drops: Vec<(&str, f64)> = ["max", "average", "learned"]
-            .iter()
-            .filter_map(|st| Some((*st, initial_drop(of(s, st)?)?)))
-            .collect();
-        if drops.len() < 2 {
-            continue;
-        }
-        compared = true;
-        let best = drops.iter().map(|d| d.1).fold(f64::NEG_INFINITY, f64::max);
-        steepest_all &= drops.iter().any(|d| d.0 == "learned" && d.1 >= best);
-        slopes.push(format!(
-            "{s}: {}",
-            drops
+                .filter_map(|st| {
+                    let c = curves.iter().find(|c| c.scene == s && c.strategy == *st)?;
+                    Some((*st, metric(c)?))
+                })
+                .collect();
+            (values.len() >= 2).then_some((s, values))
+        })
+        .collect()
+}
+
+/// Whether `strategy`'s value is the extreme (`lowest` or highest) on every scene (`None`
+/// when nothing was compared).
+fn extreme_everywhere(rows: &ByScene<'_>, strategy: &str, lowest: bool) -> Option<bool> {
+    (!rows.is_empty()).then(|| {
+        rows.iter().all(|(_, values)| {
+            let mine = values.iter().find(|v| v.0 == strategy).map(|v| v.1);
+            mine.is_some_and(|m| {
+                values
+                    .iter()
+                    .all(|v| if lowest { m <= v.1 } else { m >= v.1 })
+            })
+        })
+    })
+}
+
+fn describe(rows: &ByScene<'_>, signed: bool) -> String {
+    rows.iter()
+        .map(|(s, values)| {
+            let v: Vec<String> = values
                 .iter()
-                .map(|(st, v)| format!("{st} {v:+.3}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-    }
-    out.push(Finding {
-        paper: "The learned strategy has the steepest initial slope.".into(),
-        testbed: format!(
-            "drop of e over the first three pushes (e_1 - e_4; to the last e of a shorter run), mean over seeds: {}",
-            slopes.join("; ")
-        ),
-        agrees: compared.then_some(steepest_all),
-    });
-    out.push(Finding {
-        paper: "The average strategy is the worst.".into(),
-        testbed: format!("final e_k, mean over seeds: {finals_text}"),
-        agrees: (!text.is_empty()).then_some(worst_all),
-    });
+                .map(|(st, v)| {
+                    if signed {
+                        format!("{st} {v:+.3}")
+                    } else {
+                        format!("{st} {v:.3}")
+                    }
+                })
+                .collect();
+            format!("{s}: {}", v.join(", "))
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// The paper's pushing findings (Sect. 8.1 and the last figure) against the curves.
+pub fn findings(curves: &[Curve]) -> Vec<Finding> {
+    let finals = by_scene(curves, final_mean);
+    let drops = by_scene(curves, initial_drop);
+    let finals_text = describe(&finals, false);
+    let mut out = vec![
+        Finding {
+            paper: "The maximum strategy ends lowest (final e: E 0.42, Σ 0.27).".into(),
+            testbed: format!("final e_k, mean over seeds: {finals_text}"),
+            agrees: extreme_everywhere(&finals, "max", true),
+        },
+        Finding {
+            paper: "The learned strategy has the steepest initial slope.".into(),
+            testbed: format!(
+                "drop of e over the first three pushes (e_1 - e_4; to the last e of a shorter \
+                 run), mean over seeds: {}",
+                describe(&drops, true)
+            ),
+            agrees: extreme_everywhere(&drops, "learned", false),
+        },
+        Finding {
+            paper: "The average strategy is the worst.".into(),
+            testbed: format!("final e_k, mean over seeds: {finals_text}"),
+            agrees: extreme_everywhere(&finals, "average", false),
+        },
+    ];
     for paper in [
         "Tapping alone does not lower e_k.",
         "Push + tap lowers e_k by more than 0.2.",

@@ -66,22 +66,24 @@ impl TruthProbe {
     /// The IoU of the world now with the desired state (`None` without a desired heightmap,
     /// or when both masks are empty).
     pub fn iou_now(&self) -> Option<f64> {
+        self.truth_now()?.0
+    }
+
+    /// IoU and heightmap RMS error (mm) of the world now against the desired state, from one
+    /// heightmap (`None` without a desired heightmap).
+    fn truth_now(&self) -> Option<(Option<f64>, Option<f64>)> {
         let desired = self.desired.as_ref()?;
-        self.plant
-            .world()
-            .heightmap(TRUTH_CELL_M)
-            .occupancy_iou(desired, TRUTH_MIN_HEIGHT_M)
+        let now = self.plant.world().heightmap(TRUTH_CELL_M);
+        Some((
+            now.occupancy_iou(desired, TRUTH_MIN_HEIGHT_M),
+            now.rms_difference_m(desired).map(|m| m * 1e3),
+        ))
     }
 
     /// The heightmap RMS error to the desired state now, mm (`None` without a desired
     /// heightmap).
     pub fn height_rms_mm_now(&self) -> Option<f64> {
-        let desired = self.desired.as_ref()?;
-        self.plant
-            .world()
-            .heightmap(TRUTH_CELL_M)
-            .rms_difference_m(desired)
-            .map(|m| m * 1e3)
+        self.truth_now()?.1
     }
 
     /// The heightmap RMS error at each observation so far, mm, in the order of
@@ -126,10 +128,10 @@ impl Plant for TruthProbe {
     }
     fn settle(&mut self) -> Result<(), PlantError> {
         self.plant.settle()?;
-        if self.desired.is_some() {
+        if let Some((iou, rms)) = self.truth_now() {
             // Both masks empty never happens on a scene with sand; count it as no overlap.
-            self.iou.push(self.iou_now().unwrap_or(0.0));
-            if let Some(rms) = self.height_rms_mm_now() {
+            self.iou.push(iou.unwrap_or(0.0));
+            if let Some(rms) = rms {
                 self.height_rms_mm.push(rms);
             }
         }

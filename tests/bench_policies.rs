@@ -3,12 +3,13 @@
 //! its folder and report, a rerun reads finished runs back instead of running them again, and
 //! bad flags are refused before any sand is built.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use sandservo::policy_bench::TableRow;
-use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("sandservo-bench-{name}-{}", std::process::id()));
@@ -50,15 +51,10 @@ fn the_table_is_the_mean_of_the_runs_and_a_rerun_reads_them_back() {
     let test = "the_table_is_the_mean_of_the_runs_and_a_rerun_reads_them_back";
     let out = scratch("table");
     let first = bench(&out, &[]);
-    let stderr = String::from_utf8_lossy(&first.stderr);
-    if !first.status.success() {
-        let required = std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1");
-        if stderr.contains("no wgpu adapter") && !required {
-            eprintln!("{test}: skipped: {stderr}");
-            return;
-        }
-        panic!("{test}: {stderr}");
+    if !common::succeeded_or_skip(test, &first) {
+        return;
     }
+    let stderr = String::from_utf8_lossy(&first.stderr);
     let table: Vec<TableRow> =
         serde_json::from_value(json(&out.join("table.json"))).expect("table.json");
     assert_eq!(table.len(), 2, "{test}: one row per strategy");

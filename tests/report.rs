@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use sandservo::report::{REPORT_DATA, REPORT_HTML, RunReportData};
-use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("sandservo-report-{name}-{}", std::process::id()));
@@ -49,14 +48,8 @@ fn a_run_writes_a_report_whose_plotted_numbers_are_the_logged_ones() {
         .arg(&out)
         .output()
         .expect("sandservo runs");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    if !run.status.success() {
-        let required = std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1");
-        if stderr.contains("no wgpu adapter") && !required {
-            eprintln!("{test}: skipped: {stderr}");
-            return;
-        }
-        panic!("{test}: {stderr}");
+    if !common::succeeded_or_skip(test, &run) {
+        return;
     }
 
     // The plotted numbers are the logged ones, exactly.

@@ -8,7 +8,6 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
 use sandservo::suite::SuiteData;
 
 fn scratch(name: &str) -> PathBuf {
@@ -43,14 +42,8 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
         .arg(&out)
         .output()
         .expect("sandservo runs");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    if !run.status.success() {
-        let required = std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1");
-        if stderr.contains("no wgpu adapter") && !required {
-            eprintln!("{test}: skipped: {stderr}");
-            return;
-        }
-        panic!("{test}: {stderr}");
+    if !common::succeeded_or_skip(test, &run) {
+        return;
     }
     for f in [
         "suite.html",

@@ -78,3 +78,19 @@ pub fn dump_dom_or_skip(test: &str, page: &Path) -> Option<String> {
     );
     Some(String::from_utf8_lossy(&out.stdout).into_owned())
 }
+
+/// Whether a `sandservo` command succeeded: `false` (with a message) when it failed only for
+/// want of a wgpu adapter and CI does not require one; any other failure panics with its
+/// stderr.
+pub fn succeeded_or_skip(test: &str, output: &std::process::Output) -> bool {
+    if output.status.success() {
+        return true;
+    }
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let required = std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1");
+    if stderr.contains("no wgpu adapter") && !required {
+        eprintln!("{test}: skipped: {stderr}");
+        return false;
+    }
+    panic!("{test}: {stderr}");
+}
