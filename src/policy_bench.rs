@@ -44,6 +44,10 @@ pub struct PolicyBench {
     pub scenes: Vec<Scene>,
     /// The push strategies.
     pub strategies: Vec<PushStrategy>,
+    /// Scenes (by name) that run with these strategies in place of [`Self::strategies`]:
+    /// a tapping scene, where the push strategy changes nothing, runs with one. Each must be
+    /// one of `strategies`, so that the table keeps one column order.
+    pub scene_strategies: BTreeMap<String, Vec<PushStrategy>>,
     /// The seeds.
     pub seeds: Vec<u64>,
     /// Controller parameters.
@@ -236,14 +240,35 @@ impl PolicyBench {
                 bail!("seed {seed} is listed twice");
             }
         }
+        for (name, strategies) in &self.scene_strategies {
+            if !self.scenes.iter().any(|s| &s.name == name) {
+                bail!("strategies are given for scene `{name}`, which is not in the benchmark");
+            }
+            if strategies.is_empty() {
+                bail!("scene `{name}` is given no strategy");
+            }
+            for (i, st) in strategies.iter().enumerate() {
+                if strategies[..i].contains(st) || !self.strategies.contains(st) {
+                    bail!(
+                        "scene `{name}`: strategy `{}` is listed twice or is not one of the \
+                         benchmark's",
+                        serde_name(st)
+                    );
+                }
+            }
+        }
         Ok(())
     }
 
     /// Every cell, scene-major.
     pub fn cells(&self) -> Vec<Cell> {
         let mut cells = Vec::new();
-        for scene in 0..self.scenes.len() {
-            for &strategy in &self.strategies {
+        for (scene, s) in self.scenes.iter().enumerate() {
+            let strategies = self
+                .scene_strategies
+                .get(&s.name)
+                .unwrap_or(&self.strategies);
+            for &strategy in strategies {
                 for &seed in &self.seeds {
                     cells.push(Cell {
                         scene,

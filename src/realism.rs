@@ -345,11 +345,13 @@ pub struct ReplayStep {
     pub error: f64,
     /// Ground-truth sand-mask IoU with the desired state.
     pub iou: f64,
+    /// Ground-truth heightmap RMS error to the desired state, mm.
+    pub height_rms_mm: f64,
 }
 
 /// The path of an ideal shaper: the scene's own script, shifted by [`REPLAY_SHIFT_M`], replayed
 /// action by action on the `seed` packing, photographed (real camera, tool at home) and
-/// compared with `I*` after each action. It gives `e` as a function of how near the shape is
+/// compared with `I*` (and the desired heights) after each action. It gives `e` as a function of how near the shape is
 /// when the sand is moved the way `I*`'s sand was; a loop's `(IoU_k, e_k)` can be read
 /// against it. Errors for an image target.
 pub fn replay_path(scene: &Scene, seed: u64) -> Result<Vec<ReplayStep>> {
@@ -378,15 +380,16 @@ pub fn replay_path(scene: &Scene, seed: u64) -> Result<Vec<ReplayStep>> {
         }
         prepared.world.place_tool(home, 0.0)?;
         let img = prepared.renderer.render_colour(&prepared.world.view())?;
-        let iou = prepared
-            .world
-            .heightmap(scenario::TRUTH_CELL_M)
-            .occupancy_iou(&desired_truth, TRUTH_MIN_HEIGHT_M)
-            .unwrap_or(0.0);
+        let heights = prepared.world.heightmap(scenario::TRUTH_CELL_M);
         steps.push(ReplayStep {
             actions: k,
             error: image_error_rgb(&img, &prepared.desired, &p)?,
-            iou,
+            iou: heights
+                .occupancy_iou(&desired_truth, TRUTH_MIN_HEIGHT_M)
+                .unwrap_or(0.0),
+            height_rms_mm: heights
+                .rms_difference_m(&desired_truth)
+                .map_or(f64::NAN, |m| m * 1e3),
         });
     }
     Ok(steps)

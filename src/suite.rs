@@ -1,18 +1,18 @@
 //! The paper's experiments as one suite (`sandservo suite paper`): the pushing experiments
-//! (the C, the E and the Σ, each with the maximum, average and learned strategies) run over
-//! seeds in parallel as a [`PolicyBench`], then a suite report: the paper's pushing figure
-//! (`e_k` per shape and strategy, mean over seeds), the aggregate `e_k` per strategy, the
-//! final-errors table, and each of the paper's pushing findings next to what the testbed
-//! measured, with a verdict computed from the numbers.
-//!
-//! The tapping and push+tap experiments are not in the suite yet (their scenes are not built):
-//! the report says so next to those findings instead of judging them.
+//! (the C, the E and the Σ, each with the maximum, average and learned strategies), the three
+//! tapping experiments and the three push+tap experiments, run over seeds in parallel as one
+//! [`PolicyBench`], then a suite report: the paper's pushing figure (`e_k` per shape and
+//! strategy, mean over seeds), the tapping curves (`e_k` and the ground-truth height error),
+//! the push+tap curves, the aggregate `e_k` over the nine setups (the paper's last figure), the
+//! final-errors table, and each of the paper's findings next to what the testbed measured, with
+//! a verdict computed from the numbers.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use plotters::prelude::*;
+use sandservo_controller::Params;
 use sandservo_controller::shaping::write_atomic;
 use sandservo_scenes::{PushStrategy, Scene};
 use serde::{Deserialize, Serialize};
@@ -23,12 +23,111 @@ use crate::report::{self, serde_name};
 
 const TEMPLATE: &str = include_str!("report/suite_report.html");
 
-/// The suite's pushing scenes: the paper's letters (issue 11's candidates).
-pub fn paper_push_scenes() -> Result<Vec<Scene>> {
-    ["push_c_letter", "push_e_letter", "push_sigma_letter"]
-        .iter()
-        .map(|n| Scene::letter_candidate(n).with_context(|| format!("letter scene {n}")))
-        .collect()
+/// The paper's three groups of experiments (Sect. 8.1 - 8.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Group {
+    /// Pushing only, each scene with every push strategy.
+    Push,
+    /// Tapping only (one run per seed: no push strategy is involved).
+    Tap,
+    /// Pushing and tapping, the action type chosen by the scene's rule.
+    PushTap,
+}
+
+/// The suite's scenes, by group.
+#[derive(Debug, Clone)]
+pub struct SuiteScenes {
+    /// Pushing scenes (run with every strategy of [`PAPER_STRATEGIES`]).
+    pub push: Vec<Scene>,
+    /// Tapping scenes.
+    pub tap: Vec<Scene>,
+    /// Push+tap scenes (pushing with the scene's own strategy).
+    pub push_tap: Vec<Scene>,
+}
+
+/// The paper's scenes: the letters (issue 11's candidates), `tap_1..3` and `pt_1..3`.
+pub fn paper_scenes() -> Result<SuiteScenes> {
+    let builtin = |names: &[&str]| -> Result<Vec<Scene>> {
+        names
+            .iter()
+            .map(|n| Scene::builtin(n).with_context(|| format!("scene {n}")))
+            .collect()
+    };
+    Ok(SuiteScenes {
+        push: ["push_c_letter", "push_e_letter", "push_sigma_letter"]
+            .iter()
+            .map(|n| Scene::letter_candidate(n).with_context(|| format!("letter scene {n}")))
+            .collect::<Result<_>>()?,
+        tap: builtin(&["tap_1", "tap_2", "tap_3"])?,
+        push_tap: builtin(&["pt_1", "pt_2", "pt_3"])?,
+    })
+}
+
+/// How a suite's runs are made (everything but the scenes).
+#[derive(Debug, Clone)]
+pub struct SuiteRuns {
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// Controller parameters.
+    pub params: Params,
+    /// Iteration budget (default: each scene's).
+    pub max_iterations: Option<u32>,
+    /// The learned strategy's model (default: the shipped one).
+    pub model: Option<PathBuf>,
+    /// The suite's folder.
+    pub out: PathBuf,
+}
+
+impl SuiteScenes {
+    /// Each scene's group, by name.
+    pub fn groups(&self) -> BTreeMap<String, Group> {
+        let mut out = BTreeMap::new();
+        for (group, scenes) in [
+            (Group::Push, &self.push),
+            (Group::Tap, &self.tap),
+            (Group::PushTap, &self.push_tap),
+        ] {
+            for s in scenes {
+                out.insert(s.name.clone(), group);
+            }
+        }
+        out
+    }
+
+    /// The suite as one benchmark: the pushing scenes with every paper strategy, the others
+    /// with their own strategy only.
+    pub fn bench(&self, runs: SuiteRuns) -> PolicyBench {
+        let scene_strategies = self
+            .tap
+            .iter()
+            .chain(&self.push_tap)
+            .map(|s| (s.name.clone(), vec![s.protocol.strategy]))
+            .collect();
+        let mut strategies = PAPER_STRATEGIES.to_vec();
+        for s in self.tap.iter().chain(&self.push_tap) {
+            if !strategies.contains(&s.protocol.strategy) {
+                strategies.push(s.protocol.strategy);
+            }
+        }
+        PolicyBench {
+            scenes: self
+                .push
+                .iter()
+                .chain(&self.tap)
+                .chain(&self.push_tap)
+                .cloned()
+                .collect(),
+            strategies,
+            scene_strategies,
+            seeds: runs.seeds,
+            params: runs.params,
+            max_iterations: runs.max_iterations,
+            termination: None,
+            model: runs.model,
+            out: runs.out,
+        }
+    }
 }
 
 /// The paper's three push strategies, in the paper's order.
@@ -43,10 +142,15 @@ pub const PAPER_STRATEGIES: [PushStrategy; 3] = [
 pub struct Curve {
     /// Scene name.
     pub scene: String,
+    /// The scene's group.
+    pub group: Group,
     /// Push strategy.
     pub strategy: String,
     /// Each run's `e_1..e_K` (as logged), by seed.
     pub runs: Vec<Vec<f64>>,
+    /// Each run's ground-truth heightmap RMS error to the desired state at `I_1..I_K`, mm
+    /// (`truth.json`; empty for a run without ground truth).
+    pub height_rms_mm: Vec<Vec<f64>>,
     /// Mean and std over the runs at each `k` (runs that ended earlier do not count there).
     pub mean: Vec<MeanStd>,
 }
@@ -69,8 +173,12 @@ pub struct SuiteData {
     pub seeds: Vec<u64>,
     /// One curve per scene and strategy.
     pub curves: Vec<Curve>,
-    /// Per strategy, mean ± std of `e_k` over every scene and seed.
+    /// Per push strategy, mean ± std of `e_k` over every pushing scene and seed.
     pub aggregate: Vec<(String, Vec<MeanStd>)>,
+    /// The paper's last figure: one trend per setup (a pushing scene's strategies averaged,
+    /// each tapping and push+tap scene's mean), then mean ± std over the setups at each `k`
+    /// up to [`AGGREGATE_ITERATIONS`].
+    pub setups_aggregate: Vec<MeanStd>,
     /// The benchmark table (final errors, iterations, IoU, times).
     pub table: Vec<TableRow>,
     /// The paper's findings, compared.
@@ -84,24 +192,33 @@ fn mean_per_k(runs: &[Vec<f64>]) -> Vec<MeanStd> {
         .collect()
 }
 
-/// Reads every cell's `e_k` back from its folder and builds the curves, in the bench's order.
-pub fn curves(bench: &PolicyBench) -> Result<Vec<Curve>> {
+/// Reads every cell's `e_k` back from its folder and builds the curves, in the bench's order
+/// (a scene missing from `groups` counts as pushing).
+pub fn curves(bench: &PolicyBench, groups: &BTreeMap<String, Group>) -> Result<Vec<Curve>> {
     let mut by: BTreeMap<(usize, usize), Curve> = BTreeMap::new();
     for cell in bench.cells() {
         let dir = bench.cell_dir(&cell);
-        let (summary, _) = report::read_run(&dir)?;
+        let (summary, truth) = report::read_run(&dir)?;
         let si = bench
             .strategies
             .iter()
             .position(|s| *s == cell.strategy)
             .unwrap_or(usize::MAX);
+        let scene = &bench.scenes[cell.scene].name;
         let c = by.entry((cell.scene, si)).or_insert_with(|| Curve {
-            scene: bench.scenes[cell.scene].name.clone(),
+            scene: scene.clone(),
+            group: groups.get(scene).copied().unwrap_or(Group::Push),
             strategy: serde_name(&cell.strategy),
             runs: Vec::new(),
+            height_rms_mm: Vec::new(),
             mean: Vec::new(),
         });
         c.runs.push(summary.errors);
+        c.height_rms_mm.push(
+            truth
+                .map(|t| t.height_rms_mm_per_iteration)
+                .unwrap_or_default(),
+        );
     }
     let mut out: Vec<Curve> = by.into_values().collect();
     for c in &mut out {
@@ -182,12 +299,62 @@ fn describe(rows: &ByScene<'_>, signed: bool) -> String {
         .join("; ")
 }
 
-/// The paper's pushing findings (Sect. 8.1 and the last figure) against the curves.
+/// A tapping scene "does not lower `e_k`" when no run's `e_1 - e_K` exceeds this: a quarter of
+/// the 0.2 the paper calls a push+tap run lowering it.
+pub const TAP_FLAT_MAX_DROP: f64 = 0.05;
+
+/// The share of the initial ground-truth height error a tapping run must remove for "the taps
+/// level the sand" (issue 14's measure of the paper's Fig. 12).
+pub const TAP_LEVELLING_MIN_SHARE: f64 = 0.5;
+
+/// Iterations of the paper's last figure (only 5 of its 9 setups lasted longer).
+pub const AGGREGATE_ITERATIONS: usize = 15;
+
+/// The first `k` (1-based) at which `e_k - e_{k-1} > max_increase`, with `e_k`: where a rule on
+/// the image error stops a run (`0` for the strict rule, 0.005 for the relaxed one).
+pub fn rule_stop(errors: &[f64], max_increase: f64) -> Option<(usize, f64)> {
+    errors
+        .windows(2)
+        .position(|w| w[1] - w[0] > max_increase)
+        .map(|i| (i + 2, errors[i + 1]))
+}
+
+fn mean_over_runs(runs: &[Vec<f64>], f: impl Fn(&[f64]) -> Option<f64>) -> Option<f64> {
+    MeanStd::of(runs.iter().filter_map(|r| f(r))).map(|m| m.mean)
+}
+
+fn first_minus_last(r: &[f64]) -> Option<f64> {
+    Some(r.first()? - r.last()?)
+}
+
+/// The paper's findings (Sect. 8.1 - 8.3 and the last figure) against the curves. A group with
+/// no curve is "not measured".
 pub fn findings(curves: &[Curve]) -> Vec<Finding> {
+    let pushing: Vec<Curve> = curves
+        .iter()
+        .filter(|c| c.group == Group::Push)
+        .cloned()
+        .collect();
+    let mut out = push_findings(&pushing);
+    let of = |g: Group| -> Vec<&Curve> { curves.iter().filter(|c| c.group == g).collect() };
+    out.extend(tap_findings(&of(Group::Tap)));
+    out.extend(push_tap_findings(&of(Group::PushTap)));
+    out
+}
+
+fn not_measured(paper: &str, what: &str) -> Finding {
+    Finding {
+        paper: paper.into(),
+        testbed: format!("not measured: the suite ran no {what} scene"),
+        agrees: None,
+    }
+}
+
+fn push_findings(curves: &[Curve]) -> Vec<Finding> {
     let finals = by_scene(curves, final_mean);
     let drops = by_scene(curves, initial_drop);
     let finals_text = describe(&finals, false);
-    let mut out = vec![
+    vec![
         Finding {
             paper: "The maximum strategy ends lowest (final e: E 0.42, Σ 0.27).".into(),
             testbed: format!("final e_k, mean over seeds: {finals_text}"),
@@ -207,20 +374,151 @@ pub fn findings(curves: &[Curve]) -> Vec<Finding> {
             testbed: format!("final e_k, mean over seeds: {finals_text}"),
             agrees: extreme_everywhere(&finals, "average", false),
         },
-    ];
-    for paper in [
-        "Tapping alone does not lower e_k.",
-        "Push + tap lowers e_k by more than 0.2.",
-        "The relaxed rule stops PT1 at k = 15 (e = 0.29) and PT2 at k = 8 (e = 0.34), where the \
-         strict rule would have stopped at k = 7 and k = 3.",
-    ] {
-        out.push(Finding {
-            paper: paper.into(),
-            testbed: "not run: the tapping and push+tap scenes are not built yet (issue 14)".into(),
-            agrees: None,
-        });
+    ]
+}
+
+fn tap_findings(taps: &[&Curve]) -> Vec<Finding> {
+    const FLAT: &str = "Tapping alone does not lower e_k (Fig. 11).";
+    const LEVEL: &str = "The taps level the sand where required (the side view of Fig. 12).";
+    if taps.is_empty() {
+        return vec![
+            not_measured(FLAT, "tapping"),
+            not_measured(LEVEL, "tapping"),
+        ];
     }
-    out
+    let drops: Vec<String> = taps
+        .iter()
+        .map(|c| {
+            let first = mean_over_runs(&c.runs, |r| r.first().copied());
+            let last = mean_over_runs(&c.runs, |r| r.last().copied());
+            match (first, last) {
+                (Some(a), Some(b)) => format!("{}: {a:.3} -> {b:.3}", c.scene),
+                _ => format!("{}: no e_k", c.scene),
+            }
+        })
+        .collect();
+    let flat = taps.iter().all(|c| {
+        c.runs
+            .iter()
+            .all(|r| first_minus_last(r).is_some_and(|d| d <= TAP_FLAT_MAX_DROP))
+    });
+    let mut levelled = Vec::new();
+    let mut all_levelled = true;
+    for c in taps {
+        let shares: Vec<f64> = c
+            .height_rms_mm
+            .iter()
+            .filter_map(|h| Some(1.0 - h.last()? / h.first()?))
+            .filter(|v| v.is_finite())
+            .collect();
+        let first = mean_over_runs(&c.height_rms_mm, |r| r.first().copied());
+        let last = mean_over_runs(&c.height_rms_mm, |r| r.last().copied());
+        match (first, last, MeanStd::of(shares.iter().copied())) {
+            (Some(a), Some(b), Some(share)) => {
+                all_levelled &= shares.iter().all(|s| *s >= TAP_LEVELLING_MIN_SHARE);
+                levelled.push(format!(
+                    "{}: {a:.2} -> {b:.2} mm ({:.0} % removed)",
+                    c.scene,
+                    share.mean * 100.0
+                ));
+            }
+            _ => {
+                all_levelled = false;
+                levelled.push(format!("{}: no ground truth", c.scene));
+            }
+        }
+    }
+    vec![
+        Finding {
+            paper: FLAT.into(),
+            testbed: format!(
+                "e_1 -> e_K, mean over seeds: {} (agrees when no run lowers e by more than \
+                 {TAP_FLAT_MAX_DROP})",
+                drops.join("; ")
+            ),
+            agrees: Some(flat),
+        },
+        Finding {
+            paper: LEVEL.into(),
+            testbed: format!(
+                "ground-truth heightmap RMS error to the desired state, first -> last image, \
+                 mean over seeds: {} (agrees when every run removes at least {:.0} %)",
+                levelled.join("; "),
+                TAP_LEVELLING_MIN_SHARE * 100.0
+            ),
+            agrees: Some(all_levelled),
+        },
+    ]
+}
+
+fn push_tap_findings(pts: &[&Curve]) -> Vec<Finding> {
+    const DROP: &str = "Push + tap lowers e_k by more than 0.2 (Fig. 14).";
+    const RULE: &str = "The relaxed rule stops PT1 at k = 15 (e = 0.29) and PT2 at k = 8 \
+                        (e = 0.34), where the strict rule would have stopped at k = 7 and k = 3.";
+    if pts.is_empty() {
+        return vec![
+            not_measured(DROP, "push+tap"),
+            not_measured(RULE, "push+tap"),
+        ];
+    }
+    let drops: Vec<String> = pts
+        .iter()
+        .map(|c| match mean_over_runs(&c.runs, first_minus_last) {
+            Some(d) => format!("{}: {d:.3}", c.scene),
+            None => format!("{}: no e_k", c.scene),
+        })
+        .collect();
+    let lowered = pts.iter().all(|c| {
+        c.runs
+            .iter()
+            .all(|r| first_minus_last(r).is_some_and(|d| d > 0.2))
+    });
+    let mut stops = Vec::new();
+    let mut later_and_lower = true;
+    for c in pts.iter().take(2) {
+        for (i, r) in c.runs.iter().enumerate() {
+            let relaxed = rule_stop(r, 0.005).or_else(|| r.last().map(|e| (r.len(), *e)));
+            let strict = rule_stop(r, 0.0);
+            match (relaxed, strict) {
+                (Some((kr, er)), Some((ks, es))) => {
+                    later_and_lower &= kr > ks && er < es;
+                    stops.push(format!(
+                        "{} run {}: relaxed k = {kr} (e = {er:.3}), strict k = {ks} (e = {es:.3})",
+                        c.scene,
+                        i + 1
+                    ));
+                }
+                (Some((kr, er)), None) => {
+                    later_and_lower = false;
+                    stops.push(format!(
+                        "{} run {}: relaxed k = {kr} (e = {er:.3}), the strict rule never fires",
+                        c.scene,
+                        i + 1
+                    ));
+                }
+                _ => later_and_lower = false,
+            }
+        }
+    }
+    vec![
+        Finding {
+            paper: DROP.into(),
+            testbed: format!(
+                "e_1 - e_K at the relaxed rule's stop, mean over seeds: {}",
+                drops.join("; ")
+            ),
+            agrees: Some(lowered),
+        },
+        Finding {
+            paper: RULE.into(),
+            testbed: format!(
+                "{} (agrees when, on the first two push+tap scenes, every run goes on past \
+                 where the strict rule fires and ends lower)",
+                stops.join("; ")
+            ),
+            agrees: Some(later_and_lower),
+        },
+    ]
 }
 
 const COLOURS: [RGBColor; 3] = [
@@ -233,12 +531,21 @@ fn colour(strategy: &str) -> RGBColor {
     match strategy {
         "max" => COLOURS[0],
         "average" => COLOURS[1],
+        SETUPS => BLACK,
         _ => COLOURS[2],
     }
 }
 
-/// One panel per scene: mean `e_k` per strategy against `k`.
-fn push_figure(curves: &[Curve], path: &Path) -> Result<()> {
+/// The aggregate figure's name for the paper's nine-setup trend.
+const SETUPS: &str = "all setups";
+
+/// One panel per scene: `value` (a mean per `k`, e.g. `e_k`) per strategy against `k`.
+fn panels_figure(
+    curves: &[&Curve],
+    value: impl Fn(&Curve) -> Vec<f64>,
+    y_desc: &str,
+    path: &Path,
+) -> Result<()> {
     let what = path.display().to_string();
     let mut scenes: Vec<&str> = Vec::new();
     for c in curves {
@@ -250,7 +557,8 @@ fn push_figure(curves: &[Curve], path: &Path) -> Result<()> {
     let root = BitMapBackend::new(path, (420 * n, 380)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err(&what))?;
     let panels = root.split_evenly((1, n as usize));
-    let all = curves.iter().flat_map(|c| c.mean.iter().map(|m| m.mean));
+    let values: Vec<Vec<f64>> = curves.iter().map(|c| value(c)).collect();
+    let all = values.iter().flatten().copied();
     let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
     });
@@ -264,7 +572,7 @@ fn push_figure(curves: &[Curve], path: &Path) -> Result<()> {
         let kmax = curves
             .iter()
             .filter(|c| c.scene == *scene)
-            .map(|c| c.mean.len() as u32)
+            .map(|c| value(c).len() as u32)
             .max()
             .unwrap_or(2)
             .max(2);
@@ -278,12 +586,16 @@ fn push_figure(curves: &[Curve], path: &Path) -> Result<()> {
         chart
             .configure_mesh()
             .x_desc("k")
-            .y_desc("e_k")
+            .y_desc(y_desc)
             .draw()
             .map_err(plot_err(&what))?;
-        for c in curves.iter().filter(|c| c.scene == *scene) {
+        for (c, v) in curves
+            .iter()
+            .zip(&values)
+            .filter(|(c, _)| c.scene == *scene)
+        {
             let col = colour(&c.strategy);
-            let pts: Vec<(u32, f64)> = (1u32..).zip(c.mean.iter().map(|m| m.mean)).collect();
+            let pts: Vec<(u32, f64)> = (1u32..).zip(v.iter().copied()).collect();
             chart
                 .draw_series(LineSeries::new(pts, col.stroke_width(2)))
                 .map_err(plot_err(&what))?
@@ -327,7 +639,7 @@ fn aggregate_figure(aggregate: &[(String, Vec<MeanStd>)], path: &Path) -> Result
     };
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            "e_k over every pushing setup and seed (mean ± std)",
+            "e_k: per push strategy over the pushing scenes, and over all setups (mean ± std)",
             ("sans-serif", 18),
         )
         .margin(10)
@@ -373,30 +685,86 @@ fn aggregate_figure(aggregate: &[(String, Vec<MeanStd>)], path: &Path) -> Result
     Ok(())
 }
 
-/// Writes the suite report (`suite.html`, `suite_push.png`, `suite_aggregate.png`,
-/// `suite_data.json`) into the bench's folder, after its runs and tables.
-pub fn write_suite_report(bench: &PolicyBench, table: Vec<TableRow>) -> Result<SuiteData> {
-    let curves = curves(bench)?;
+/// The paper's last figure: per setup one trend (a pushing scene's strategy means averaged
+/// per `k`, or the scene's mean), then mean ± std over the setups for `k <= 15`.
+pub fn setups_aggregate(curves: &[Curve]) -> Vec<MeanStd> {
+    let mut scenes: Vec<&str> = Vec::new();
+    for c in curves {
+        if !scenes.contains(&c.scene.as_str()) {
+            scenes.push(&c.scene);
+        }
+    }
+    let trends: Vec<Vec<f64>> = scenes
+        .iter()
+        .map(|s| {
+            let means: Vec<Vec<f64>> = curves
+                .iter()
+                .filter(|c| c.scene == *s)
+                .map(|c| c.mean.iter().map(|m| m.mean).collect())
+                .collect();
+            mean_per_k(&means).into_iter().map(|m| m.mean).collect()
+        })
+        .collect();
+    let mut out = mean_per_k(&trends);
+    out.truncate(AGGREGATE_ITERATIONS);
+    out
+}
+
+/// Writes the suite report (`suite.html`, `suite_push.png`, `suite_tap.png`,
+/// `suite_tap_height.png`, `suite_push_tap.png`, `suite_aggregate.png`, `suite_data.json`)
+/// into the bench's folder, after its runs and tables. `groups` names each scene's group.
+pub fn write_suite_report(
+    bench: &PolicyBench,
+    groups: &BTreeMap<String, Group>,
+    table: Vec<TableRow>,
+) -> Result<SuiteData> {
+    let curves = curves(bench, groups)?;
     let mut aggregate = Vec::new();
     for st in &bench.strategies {
         let name = serde_name(st);
         let runs: Vec<Vec<f64>> = curves
             .iter()
-            .filter(|c| c.strategy == name)
+            .filter(|c| c.strategy == name && c.group == Group::Push)
             .flat_map(|c| c.runs.iter().cloned())
             .collect();
-        aggregate.push((name, mean_per_k(&runs)));
+        if !runs.is_empty() {
+            aggregate.push((name, mean_per_k(&runs)));
+        }
     }
     let data = SuiteData {
         seeds: bench.seeds.clone(),
         findings: findings(&curves),
+        setups_aggregate: setups_aggregate(&curves),
         curves,
         aggregate,
         table,
     };
     let out = &bench.out;
-    push_figure(&data.curves, &out.join("suite_push.png"))?;
-    aggregate_figure(&data.aggregate, &out.join("suite_aggregate.png"))?;
+    let of = |g: Group| -> Vec<&Curve> { data.curves.iter().filter(|c| c.group == g).collect() };
+    let e_k = |c: &Curve| c.mean.iter().map(|m| m.mean).collect::<Vec<f64>>();
+    let height = |c: &Curve| {
+        mean_per_k(&c.height_rms_mm)
+            .iter()
+            .map(|m| m.mean)
+            .collect::<Vec<f64>>()
+    };
+    panels_figure(&of(Group::Push), e_k, "e_k", &out.join("suite_push.png"))?;
+    panels_figure(&of(Group::Tap), e_k, "e_k", &out.join("suite_tap.png"))?;
+    panels_figure(
+        &of(Group::Tap),
+        height,
+        "height RMS error, mm",
+        &out.join("suite_tap_height.png"),
+    )?;
+    panels_figure(
+        &of(Group::PushTap),
+        e_k,
+        "e_k",
+        &out.join("suite_push_tap.png"),
+    )?;
+    let mut lines = data.aggregate.clone();
+    lines.push((SETUPS.to_string(), data.setups_aggregate.clone()));
+    aggregate_figure(&lines, &out.join("suite_aggregate.png"))?;
     let path = out.join("suite_data.json");
     write_atomic(&path, serde_json::to_string_pretty(&data)?.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
@@ -418,12 +786,18 @@ mod tests {
     use super::*;
 
     fn curve(scene: &str, strategy: &str, e: &[f64]) -> Curve {
+        grouped(Group::Push, scene, strategy, e, &[])
+    }
+
+    fn grouped(group: Group, scene: &str, strategy: &str, e: &[f64], h: &[f64]) -> Curve {
         let runs = vec![e.to_vec()];
         Curve {
             scene: scene.into(),
+            group,
             strategy: strategy.into(),
             mean: mean_per_k(&runs),
             runs,
+            height_rms_mm: vec![h.to_vec()],
         }
     }
 
@@ -453,6 +827,94 @@ mod tests {
             (Some(false), Some(false), Some(false))
         );
         assert!(f[0].testbed.contains("max 0.650"), "{}", f[0].testbed);
+    }
+
+    #[test]
+    fn tapping_and_push_tap_findings_are_judged_from_the_curves() {
+        let pushes = vec![
+            curve("c", "max", &[0.7, 0.6]),
+            curve("c", "average", &[0.7, 0.65]),
+        ];
+        // Not run: said so, not judged.
+        let f = findings(&pushes);
+        assert_eq!(f.len(), 7);
+        assert!(f[3..].iter().all(|f| f.agrees.is_none()), "{f:?}");
+        // Paper-like: taps leave e flat and halve the height error; push+tap drops e by more
+        // than 0.2 and goes on past where the strict rule fires, ending lower.
+        let mut paper_like = pushes.clone();
+        paper_like.push(grouped(
+            Group::Tap,
+            "t",
+            "max",
+            &[0.50, 0.51, 0.49],
+            &[8.0, 5.0, 3.0],
+        ));
+        paper_like.push(grouped(
+            Group::PushTap,
+            "p1",
+            "max",
+            &[0.60, 0.55, 0.553, 0.45, 0.38, 0.384],
+            &[],
+        ));
+        paper_like.push(grouped(
+            Group::PushTap,
+            "p2",
+            "max",
+            &[0.60, 0.603, 0.50, 0.40, 0.37],
+            &[],
+        ));
+        let f = findings(&paper_like);
+        assert_eq!(
+            f[3..].iter().map(|f| f.agrees).collect::<Vec<_>>(),
+            vec![Some(true); 4],
+            "{f:?}"
+        );
+        assert!(
+            f[6].testbed.contains("strict k = 3 (e = 0.553)"),
+            "{}",
+            f[6].testbed
+        );
+        // The opposite: taps lower e a lot but leave the sand, push+tap barely moves e and
+        // stops where the strict rule does.
+        let mut other = pushes;
+        other.push(grouped(Group::Tap, "t", "max", &[0.50, 0.40], &[8.0, 6.0]));
+        other.push(grouped(
+            Group::PushTap,
+            "p1",
+            "max",
+            &[0.60, 0.55, 0.57],
+            &[],
+        ));
+        let f = findings(&other);
+        assert_eq!(
+            f[3..].iter().map(|f| f.agrees).collect::<Vec<_>>(),
+            vec![Some(false); 4],
+            "{f:?}"
+        );
+    }
+
+    #[test]
+    fn rules_stop_where_the_error_first_rises_past_their_tolerance() {
+        let e = [0.60, 0.58, 0.583, 0.59, 0.50];
+        assert_eq!(rule_stop(&e, 0.0), Some((3, 0.583)));
+        assert_eq!(rule_stop(&e, 0.005), Some((4, 0.59)));
+        assert_eq!(rule_stop(&e, 0.01), None);
+        assert_eq!(rule_stop(&[], 0.0), None);
+    }
+
+    #[test]
+    fn the_setups_aggregate_averages_a_pushing_scene_over_its_strategies_first() {
+        let curves = vec![
+            curve("c", "max", &[0.6, 0.4]),
+            curve("c", "average", &[0.6, 0.6]),
+            grouped(Group::Tap, "t", "max", &[0.2, 0.2, 0.2], &[]),
+        ];
+        let a = setups_aggregate(&curves);
+        assert_eq!(a.len(), 3);
+        // Setup trends: c = [0.6, 0.5], t = [0.2, 0.2, 0.2].
+        assert!((a[0].mean - 0.4).abs() < 1e-12 && a[0].n == 2);
+        assert!((a[1].mean - 0.35).abs() < 1e-12);
+        assert!((a[2].mean - 0.2).abs() < 1e-12 && a[2].n == 1);
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! Every built-in scene loads, builds and makes its desired image `I*`; the same seed makes the
 //! same `I*` bit for bit (and the same ground truth), and `I*` differs from the initial image.
+//! The two builds of a scene run on two threads (the full-size scenes take 25-45 s each).
 
 mod common;
 
@@ -12,10 +13,14 @@ fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
     assert!(!names.is_empty());
     for name in names {
         let scene = Scene::builtin(name).expect("built in");
-        let Some(mut a) = prepare(&scene) else {
+        let (a, b) = std::thread::scope(|s| {
+            let other = s.spawn(|| prepare(&scene));
+            (prepare(&scene), other.join().expect("the second build"))
+        });
+        let Some(mut a) = a else {
             return;
         };
-        let b = prepare(&scene).expect("prepared once, prepared twice");
+        let b = b.expect("prepared once, prepared twice");
         assert!(
             a.desired.as_raw() == b.desired.as_raw(),
             "{name}: the same seed gives another I*"

@@ -11,7 +11,7 @@ use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
 use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
 use sandservo::sim::scenario::{self, Scenario, TRUTH_CELL_M};
-use sandservo::sim::{SimConfig, SimError, ToolShape};
+use sandservo::sim::{SimConfig, SimError};
 use sandservo::truth::TruthProbe;
 
 /// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
@@ -130,21 +130,52 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     }
 }
 
-#[test]
-fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
+/// Runs tap_small for six taps with these parameters; returns the summary, the ground-truth
+/// height error at each image and the tap positions on the floor.
+fn tap_small_run(params: Params) -> Option<(RunSummary, Vec<f64>, Vec<[f64; 2]>)> {
     let scene = Scene::builtin("tap_small").expect("built in");
     let options = RunOptions {
-        max_iterations: Some(4),
+        max_iterations: Some(6),
         termination: Some(TerminationRule::Budget),
         ..RunOptions::default()
     };
-    let Some((summary, plant, initial)) = run(&scene, &options) else {
+    let prepared = prepare(&scene)?;
+    let desired_truth = prepared.desired_heightmap.clone().expect("scripted target");
+    let (plant, desired) =
+        SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
+    let mut probe = TruthProbe::new(plant, Some(desired_truth));
+    let mut shaper = Shaper::from_scene(&scene, params, &options).expect("controller");
+    let summary = shaper
+        .run(&mut probe, &desired, &mut MemoryRecorder::default())
+        .expect("run");
+    let camera = Camera::from_spec(&scene.camera).expect("camera");
+    let taps_m = summary
+        .actions
+        .iter()
+        .filter_map(|a| match a.action {
+            Action::Tap { at_px } => camera
+                .unproject_to_plane(at_px[0], at_px[1], 0.0)
+                .map(|p| [p[0], p[1]]),
+            Action::Push { .. } => None,
+        })
+        .collect();
+    assert_eq!(probe.plant().world().grains_accounting().lost, 0);
+    Some((
+        summary,
+        probe.height_rms_mm_per_observation().to_vec(),
+        taps_m,
+    ))
+}
+
+#[test]
+fn tapping_flattens_the_pile_toward_the_desired_state() {
+    let scene = Scene::builtin("tap_small").expect("built in");
+    let Some((summary, rms_mm, taps_m)) = tap_small_run(Params::default()) else {
         return;
     };
     eprintln!(
-        "e_k = {:?}, actions {:?}",
-        summary.errors,
-        summary.actions.len()
+        "e_k = {:?}, height RMS error {rms_mm:.2?} mm",
+        summary.errors
     );
     assert_ne!(
         summary.termination.rule,
@@ -152,8 +183,8 @@ fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
         "{}",
         summary.termination.detail
     );
-    // The taps land where the desired image is flat (within the scripted taps' footprints),
-    // and the sand under them comes down.
+    // The taps land where the desired state was flattened (within the scripted taps'
+    // footprints), on more than one cell: a cell a tap could not improve is left for the next.
     let Target::Scripted { actions } = &scene.target else {
         panic!("tap_small has a scripted target");
     };
@@ -164,18 +195,7 @@ fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
             ScriptedAction::Push { .. } => None,
         })
         .collect();
-    let camera = Camera::from_spec(&scene.camera).expect("camera");
-    let taps_m: Vec<[f64; 2]> = summary
-        .actions
-        .iter()
-        .filter_map(|a| match a.action {
-            Action::Tap { at_px } => camera
-                .unproject_to_plane(at_px[0], at_px[1], 0.0)
-                .map(|p| [p[0], p[1]]),
-            Action::Push { .. } => None,
-        })
-        .collect();
-    assert!(!taps_m.is_empty(), "the run tapped");
+    assert_eq!(taps_m.len(), 6, "six taps");
     for t in &taps_m {
         let near = flattened
             .iter()
@@ -185,29 +205,37 @@ fn tapping_lowers_the_sand_where_the_desired_image_is_flat() {
             "tap at {t:?} m lies in the flattened region {flattened:?}"
         );
     }
-    let half = ToolShape::default().tip_half_extents_m;
-    let under_taps = |h: &sandservo::sim::Heightmap| {
+    let mut cells: Vec<[i64; 2]> = taps_m
+        .iter()
+        .map(|t| [(t[0] * 1e4).round() as i64, (t[1] * 1e4).round() as i64])
+        .collect();
+    cells.sort_unstable();
+    cells.dedup();
+    assert!(cells.len() >= 3, "the taps move on: {taps_m:?}");
+    // Ground truth: the sand comes closer to the desired heights.
+    let (first, last) = (rms_mm[0], *rms_mm.last().expect("errors"));
+    assert!(
+        last < 0.9 * first,
+        "the height error falls by a tenth or more: {first:.2} -> {last:.2} mm"
+    );
+}
+
+#[test]
+fn eq_13_alone_taps_one_cell_for_ever_on_tap_small() {
+    // Why `tap.exhausted_gain` exists: with eq. 13 as the paper writes it, the cell darkened
+    // by the pile's shade wins every time, and a tap to z* there changes nothing.
+    let mut params = Params::default();
+    params.tap.exhausted_gain = None;
+    let Some((summary, rms_mm, taps_m)) = tap_small_run(params) else {
+        return;
+    };
+    eprintln!("eq. 13 alone: taps {taps_m:.3?}, height RMS error {rms_mm:.2?} mm");
+    assert_eq!(summary.actions.len(), 6);
+    assert!(
         taps_m
             .iter()
-            .map(|t| {
-                h.mean_in(
-                    [t[0] - half[0], t[0] + half[0]],
-                    [t[1] - half[1], t[1] + half[1]],
-                )
-            })
-            .sum::<f64>()
-            / taps_m.len() as f64
-    };
-    let before = under_taps(&initial);
-    let after = under_taps(&plant.world().heightmap(TRUTH_CELL_M));
-    eprintln!(
-        "height under the taps {:.1} mm -> {:.1} mm",
-        before * 1e3,
-        after * 1e3
-    );
-    assert!(
-        after < before - 0.003,
-        "tapping lowers the sand: {before} -> {after}"
+            .all(|t| (t[0] - taps_m[0][0]).abs() < 1e-9 && (t[1] - taps_m[0][1]).abs() < 1e-9),
+        "one cell: {taps_m:?}"
     );
 }
 

@@ -35,6 +35,10 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
             "2",
             "--push-scenes",
             "push_small",
+            "--tap-scenes",
+            "tap_small",
+            "--push-tap-scenes",
+            "pt_small",
             "--jobs",
             "2",
             "--out",
@@ -48,6 +52,9 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
     for f in [
         "suite.html",
         "suite_push.png",
+        "suite_tap.png",
+        "suite_tap_height.png",
+        "suite_push_tap.png",
         "suite_aggregate.png",
         "table.html",
         "runs.csv",
@@ -57,17 +64,51 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
     let data: SuiteData =
         serde_json::from_value(json(&out.join("suite_data.json"))).expect("suite_data.json");
     assert_eq!(data.seeds, vec![1, 2]);
-    assert_eq!(data.curves.len(), 3, "{test}: one curve per strategy");
+    // Three strategies on the pushing scene, one run per seed on the others.
+    let names: Vec<(&str, &str)> = data
+        .curves
+        .iter()
+        .map(|c| (c.scene.as_str(), c.strategy.as_str()))
+        .collect();
+    assert_eq!(
+        names,
+        vec![
+            ("push_small", "max"),
+            ("push_small", "average"),
+            ("push_small", "learned"),
+            ("tap_small", "max"),
+            ("pt_small", "max"),
+        ],
+        "{test}"
+    );
     for c in &data.curves {
         assert_eq!(c.runs.len(), 2, "{test}: two seeds");
         for (seed, run) in (1..=2).zip(&c.runs) {
-            let dir = out
-                .join("push_small")
-                .join(format!("{}-s{seed}", c.strategy));
+            let dir = out.join(&c.scene).join(format!("{}-s{seed}", c.strategy));
             let logged: Vec<f64> =
                 serde_json::from_value(json(&dir.join("summary.json"))["errors"].clone())
                     .expect("errors");
-            assert_eq!(run, &logged, "{test}: {} seed {seed}", c.strategy);
+            assert_eq!(
+                run, &logged,
+                "{test}: {} {} seed {seed}",
+                c.scene, c.strategy
+            );
+            let truth = json(&dir.join("truth.json"));
+            let heights: Vec<f64> =
+                serde_json::from_value(truth["height_rms_mm_per_iteration"].clone())
+                    .expect("heights");
+            assert_eq!(
+                c.height_rms_mm[seed as usize - 1],
+                heights,
+                "{test}: {} {} seed {seed}",
+                c.scene,
+                c.strategy
+            );
+        }
+        if c.scene != "push_small" {
+            // The relaxed rule (tap_small, pt_small) may stop a run before the budget.
+            assert!((2..=3).contains(&c.mean.len()), "{test}: {}", c.scene);
+            continue;
         }
         assert_eq!(c.mean.len(), 3, "{test}: e_1..e_3");
         for (k, m) in c.mean.iter().enumerate() {
@@ -80,22 +121,31 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
         }
     }
     assert_eq!(data.aggregate.len(), 3);
-    // Every finding is judged from the numbers or says why it is not.
-    assert!(data.findings.len() >= 6);
+    // The paper's last figure: three setups at k = 1..2, their trends' mean.
+    assert_eq!(data.setups_aggregate[0].n, 3, "{test}");
+    let first: Vec<f64> = data.curves.iter().map(|c| c.mean[0].mean).collect();
+    let push_first = (first[0] + first[1] + first[2]) / 3.0;
+    let want = (push_first + first[3] + first[4]) / 3.0;
+    assert!(
+        (data.setups_aggregate[0].mean - want).abs() < 1e-12,
+        "{test}: setups aggregate"
+    );
+    // Every finding is judged from the numbers.
+    assert_eq!(data.findings.len(), 7);
     for f in &data.findings {
         assert!(!f.testbed.is_empty(), "{test}: {f:?}");
         if f.agrees.is_none() {
             assert!(f.testbed.contains("not"), "{test}: {f:?}");
         }
     }
-    assert!(data.findings.iter().take(3).all(|f| f.agrees.is_some()));
+    assert!(data.findings.iter().all(|f| f.agrees.is_some()), "{test}");
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.contains("suite report:"), "{test}: {stdout}");
 
     if let Some(dom) = common::dump_dom_or_skip(test, &out.join("suite.html")) {
         assert!(dom.contains("The paper's experiments"), "{test}: rendered");
         assert!(
-            dom.contains("data-images-loaded=\"2/2\""),
+            dom.contains("data-images-loaded=\"5/5\""),
             "{test}: images: {dom:.400}"
         );
     }

@@ -87,6 +87,10 @@ impl Params {
             );
         }
         check_positive("tap.tie_tolerance", self.tap.tie_tolerance, true)?;
+        if let Some(g) = self.tap.exhausted_gain {
+            check_positive("tap.exhausted_gain", g, true)?;
+        }
+        check_positive("tap.readmit_change", self.tap.readmit_change, true)?;
         check_positive(
             "push.tool_motion_threshold_px",
             self.push.tool_motion_threshold_px,
@@ -390,6 +394,16 @@ pub struct TapParams {
     /// Cells whose difference is within this of the largest (grey levels) tie with it; the
     /// paper picks one of several maxima at random (after eq. 13). 0: exact ties only.
     pub tie_tolerance: f64,
+    /// The testbed's addition to eq. 13 (not in the paper): skip a cell whose last tap did not
+    /// bring its `|Ĩ_k - Ĩ*|` down by at least this many grey levels, for as long as the cell
+    /// looks as it did after that tap (see `readmit_change`). A tap to the fixed `z*` leaves
+    /// the sand under it at `z*`, so tapping the same cell again changes nothing; without
+    /// this, a cell darkened by the shade of a neighbouring heap (which only tapping the heap
+    /// removes) is tapped for ever (README "Tapping"). `None`: eq. 13 as the paper writes it.
+    pub exhausted_gain: Option<f64>,
+    /// A skipped cell is tapped again once its `|Ĩ_k - Ĩ*|` has moved by more than this many
+    /// grey levels since (a neighbouring tap spread sand onto it).
+    pub readmit_change: f64,
 }
 
 impl Default for TapParams {
@@ -399,6 +413,8 @@ impl Default for TapParams {
             footprint_height_px: 40,
             resample: Resample::Area,
             tie_tolerance: 0.0,
+            exhausted_gain: Some(1.0),
+            readmit_change: 3.0,
         }
     }
 }

@@ -276,8 +276,11 @@ pub enum ScriptedAction {
     Tap {
         /// Point on the floor, world metres.
         at_m: [f64; 2],
-        /// Lowest height of the tool bottom, metres above the floor.
-        bottom_z_m: f64,
+        /// Lowest height of the tool bottom, metres above the floor. Absent: the robot's
+        /// `tap_height_m`, the controller's fixed `z*`, so that the desired state is made with
+        /// the tap the controller will make (feasible by construction, Hypothesis 2).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        bottom_z_m: Option<f64>,
     },
 }
 
@@ -451,6 +454,34 @@ const BUILTINS: &[BuiltinScene] = &[
     BuiltinScene {
         name: "tap_small",
         toml: include_str!("../scenes/tap_small.toml"),
+    },
+    BuiltinScene {
+        name: "tap_1",
+        toml: include_str!("../scenes/tap_1.toml"),
+    },
+    BuiltinScene {
+        name: "tap_2",
+        toml: include_str!("../scenes/tap_2.toml"),
+    },
+    BuiltinScene {
+        name: "tap_3",
+        toml: include_str!("../scenes/tap_3.toml"),
+    },
+    BuiltinScene {
+        name: "pt_1",
+        toml: include_str!("../scenes/pt_1.toml"),
+    },
+    BuiltinScene {
+        name: "pt_2",
+        toml: include_str!("../scenes/pt_2.toml"),
+    },
+    BuiltinScene {
+        name: "pt_3",
+        toml: include_str!("../scenes/pt_3.toml"),
+    },
+    BuiltinScene {
+        name: "pt_small",
+        toml: include_str!("../scenes/pt_small.toml"),
     },
 ];
 

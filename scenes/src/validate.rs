@@ -311,10 +311,9 @@ impl Scene {
                         }
                         ScriptedAction::Tap { at_m, bottom_z_m } => {
                             c.point_inside(&format!("target.actions[{i}].at_m"), *at_m, half)?;
-                            c.non_negative(
-                                &format!("target.actions[{i}].bottom_z_m"),
-                                *bottom_z_m,
-                            )?;
+                            if let Some(z) = bottom_z_m {
+                                c.non_negative(&format!("target.actions[{i}].bottom_z_m"), *z)?;
+                            }
                         }
                     }
                 }

@@ -14,6 +14,9 @@ pub struct ScriptParams {
     pub travel_height_m: f64,
     /// Height of the tool centre point while pushing, metres.
     pub push_height_m: f64,
+    /// Height of the tool centre point at the bottom of a tap that names none, metres (the
+    /// controller's `z*`).
+    pub tap_height_m: f64,
     /// Horizontal speed, m/s.
     pub speed_xy_m_per_s: f64,
     /// Vertical speed, m/s.
@@ -28,6 +31,7 @@ impl ScriptParams {
         ScriptParams {
             travel_height_m: robot.travel_height_m,
             push_height_m: robot.push_height_m,
+            tap_height_m: robot.tap_height_m,
             speed_xy_m_per_s: robot.speed_xy_m_per_s,
             speed_z_m_per_s: robot.speed_z_m_per_s,
             settle_max_s: 2.0,
@@ -115,6 +119,7 @@ pub fn run_action(
             move_to(world, [to_m[0], to_m[1], travel], vxy, vz, timeout)?;
         }
         ScriptedAction::Tap { at_m, bottom_z_m } => {
+            let bottom_z_m = bottom_z_m.unwrap_or(params.tap_height_m);
             move_to(world, [at_m[0], at_m[1], travel], vxy, vz, timeout)?;
             move_to(world, [at_m[0], at_m[1], bottom_z_m], vxy, vz, timeout)?;
             move_to(world, [at_m[0], at_m[1], travel], vxy, vz, timeout)?;

@@ -43,6 +43,7 @@ fn push(w: &mut SandWorld) {
     let p = ScriptParams {
         travel_height_m: 0.06,
         push_height_m: 0.002,
+        tap_height_m: 0.008,
         speed_xy_m_per_s: 0.05,
         speed_z_m_per_s: 0.05,
         settle_max_s: 1.0,

@@ -15,6 +15,7 @@ fn params() -> ScriptParams {
     ScriptParams {
         travel_height_m: 0.07,
         push_height_m: 0.002,
+        tap_height_m: 0.008,
         speed_xy_m_per_s: 0.05,
         speed_z_m_per_s: 0.05,
         settle_max_s: 2.0,
@@ -286,7 +287,7 @@ fn tapping_lowers_the_local_height() {
         &mut w,
         &ScriptedAction::Tap {
             at_m: [-0.02, 0.0],
-            bottom_z_m: 0.012,
+            bottom_z_m: Some(0.012),
         },
         &params(),
     )
@@ -298,6 +299,59 @@ fn tapping_lowers_the_local_height() {
         after * 1e3
     );
     assert!(after < before - 0.004, "tap lowers: {before} -> {after}");
+    assert_no_grain_lost(&w);
+}
+
+#[test]
+fn a_tap_on_the_contour_spreads_it_outward() {
+    // The paper (Sect. 8.2): "tapping on the kinetic sand boundaries may cause its expansion
+    // and alter the shape contours". A tap whose footprint straddles the bed's edge presses the
+    // sand there down and out onto the floor; the contour away from the tap stays put.
+    let mut w = world(&bed(0.024), BOX, true, SimConfig::default());
+    let half = ToolShape::default().tip_half_extents_m;
+    // The contour: the last x (1 mm steps) where the sand stands at least a grain radius high.
+    let contour_x = |h: &sandservo_sim::Heightmap, y: f64| {
+        (0..140)
+            .map(|i| -0.08 + f64::from(i) * 0.001)
+            .filter(|x| h.at(*x, y) > 0.003)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let rows = |lo: f64, hi: f64| -> Vec<f64> {
+        (0..5)
+            .map(|i| lo + (hi - lo) * f64::from(i) / 4.0)
+            .collect()
+    };
+    let mean_contour = |h: &sandservo_sim::Heightmap, ys: &[f64]| {
+        ys.iter().map(|y| contour_x(h, *y)).sum::<f64>() / ys.len() as f64
+    };
+    let tapped = rows(-half[1] * 0.6, half[1] * 0.6);
+    let far = rows(0.028, 0.036);
+    let before = w.heightmap(0.002);
+    run_action(
+        &mut w,
+        &ScriptedAction::Tap {
+            at_m: [0.0, 0.0],
+            bottom_z_m: Some(0.010),
+        },
+        &params(),
+    )
+    .expect("tap runs");
+    let after = w.heightmap(0.002);
+    let spread = mean_contour(&after, &tapped) - mean_contour(&before, &tapped);
+    let far_moved = mean_contour(&after, &far) - mean_contour(&before, &far);
+    eprintln!(
+        "tap on the contour: contour under the tap moved {:.1} mm outward, {:.1} mm far from it",
+        spread * 1e3,
+        far_moved * 1e3
+    );
+    assert!(
+        spread > 0.003,
+        "the contour spreads under the tap: {spread} m"
+    );
+    assert!(
+        far_moved.abs() < 0.003,
+        "far from the tap it stays: {far_moved} m"
+    );
     assert_no_grain_lost(&w);
 }
 
@@ -364,7 +418,7 @@ fn the_activity_window_agrees_with_all_dynamic_physics_for_a_tap() {
     // displaces and the hole it leaves must come out as with every grain dynamic.
     let tap = ScriptedAction::Tap {
         at_m: [-0.02, 0.0],
-        bottom_z_m: 0.012,
+        bottom_z_m: Some(0.012),
     };
     let rms = window_vs_all_dynamic_m("tap", &tap_pile(), &tap);
     assert!(rms < 0.002, "RMS {rms} m");

@@ -85,6 +85,7 @@ pub fn run(args: &Args) -> Result<()> {
     let bench = PolicyBench {
         scenes,
         strategies: args.strategies.clone(),
+        scene_strategies: Default::default(),
         seeds: (1..=args.seeds).collect(),
         params: super::read_params(args.params.as_deref())?,
         max_iterations: args.max_iters,

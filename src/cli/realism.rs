@@ -163,11 +163,15 @@ pub fn run(args: &Args) -> Result<()> {
             let steps = realism::replay_path(&scene, seed)?;
             println!();
             println!(
-                "{}: the script replayed action by action (seed {seed}): actions, e, IoU",
+                "{}: the script replayed action by action (seed {seed}): actions, e, IoU, \
+                 height RMS error (mm)",
                 scene.name
             );
             for s in &steps {
-                println!("| {} | {:.3} | {:.3} |", s.actions, s.error, s.iou);
+                println!(
+                    "| {} | {:.3} | {:.3} | {:.2} |",
+                    s.actions, s.error, s.iou, s.height_rms_mm
+                );
             }
             paths.insert(scene.name.clone(), serde_json::to_value(&steps)?);
         }

@@ -3,18 +3,20 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use sandservo::policy_bench::{PolicyBench, format_table};
+use sandservo::policy_bench::format_table;
 use sandservo::scenes::Scene;
-use sandservo::suite::{self, PAPER_STRATEGIES};
+use sandservo::suite;
 
 const AFTER_HELP: &str = "\
-`paper`: the pushing experiments (the C, the E and the Σ, issue 11's letter scenes, each with
-the maximum, average and learned strategies; 9 runs per seed) in parallel, one per core by
-default, each into OUT/SCENE/STRATEGY-sSEED with its own report, then OUT/suite.html: the
-paper's pushing figure (e_k per shape and strategy), the aggregate e_k per strategy, the final
-errors, and each of the paper's findings next to the testbed's with a verdict. Also
-OUT/table.* and OUT/runs.csv as `bench-policies` writes them. Finished runs are read back, so
-an interrupted suite resumes. The tapping and push+tap experiments are not in the suite yet.";
+`paper`: the paper's 15 experiments per seed, in parallel, one per core by default: the
+pushing experiments (the C, the E and the Σ, issue 11's letter scenes, each with the maximum,
+average and learned strategies), the tapping experiments tap_1..3 and the push+tap
+experiments pt_1..3. Each run goes into OUT/SCENE/STRATEGY-sSEED with its own report, then
+OUT/suite.html: the paper's pushing figure (e_k per shape and strategy), the tapping curves
+(e_k and the ground-truth height error), the push+tap curves, the aggregate e_k over the nine
+setups (the paper's last figure), the final errors, and each of the paper's findings next to
+the testbed's with a verdict. Also OUT/table.* and OUT/runs.csv as `bench-policies` writes
+them. Finished runs are read back, so an interrupted suite resumes.";
 
 /// Which suite.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -43,6 +45,12 @@ pub struct Args {
     /// comma-separated): a quick suite on small scenes.
     #[arg(long, value_delimiter = ',')]
     pub push_scenes: Vec<String>,
+    /// Other tapping scenes in place of tap_1..3 (`none`: no tapping experiment).
+    #[arg(long, value_delimiter = ',')]
+    pub tap_scenes: Vec<String>,
+    /// Other push+tap scenes in place of pt_1..3 (`none`: no push+tap experiment).
+    #[arg(long, value_delimiter = ',')]
+    pub push_tap_scenes: Vec<String>,
     /// Controller parameters as JSON (any subset of `Params`).
     #[arg(long, value_name = "FILE")]
     pub params: Option<PathBuf>,
@@ -66,15 +74,34 @@ pub fn run(args: &Args) -> Result<()> {
     if jobs == 0 || jobs > 256 {
         bail!("--jobs {jobs}: want 1 to 256");
     }
-    let mut scenes = if args.push_scenes.is_empty() {
-        suite::paper_push_scenes()?
-    } else {
-        args.push_scenes
-            .iter()
-            .map(|n| Scene::load(n).with_context(|| format!("scene `{n}`")))
-            .collect::<Result<_>>()?
-    };
-    for scene in &mut scenes {
+    let mut scenes = suite::paper_scenes()?;
+    for (flag, names, list) in [
+        ("--push-scenes", &args.push_scenes, &mut scenes.push),
+        ("--tap-scenes", &args.tap_scenes, &mut scenes.tap),
+        (
+            "--push-tap-scenes",
+            &args.push_tap_scenes,
+            &mut scenes.push_tap,
+        ),
+    ] {
+        if names.is_empty() {
+            continue;
+        }
+        *list = if names.len() == 1 && names[0] == "none" {
+            Vec::new()
+        } else {
+            names
+                .iter()
+                .map(|n| Scene::load(n).with_context(|| format!("{flag}: scene `{n}`")))
+                .collect::<Result<_>>()?
+        };
+    }
+    for scene in scenes
+        .push
+        .iter_mut()
+        .chain(&mut scenes.tap)
+        .chain(&mut scenes.push_tap)
+    {
         if let Some(k) = args.max_iters {
             scene.protocol.max_iterations = k;
         }
@@ -82,16 +109,14 @@ pub fn run(args: &Args) -> Result<()> {
             .validate(std::path::Path::new(&format!("--flags for {}", scene.name)))
             .context("suite flags")?;
     }
-    let bench = PolicyBench {
-        scenes,
-        strategies: PAPER_STRATEGIES.to_vec(),
+    let groups = scenes.groups();
+    let bench = scenes.bench(suite::SuiteRuns {
         seeds: (1..=args.seeds).collect(),
         params: super::read_params(args.params.as_deref())?,
         max_iterations: args.max_iters,
-        termination: None,
         model: args.model.clone(),
         out: args.out.clone(),
-    };
+    });
     let started = std::time::Instant::now();
     let (rows, failures, stop) = super::bench_policies::run_all(&bench, jobs)?;
     let table = bench.write_tables(&rows)?;
@@ -107,7 +132,7 @@ pub fn run(args: &Args) -> Result<()> {
             failures.join("\n")
         );
     }
-    let data = suite::write_suite_report(&bench, table)?;
+    let data = suite::write_suite_report(&bench, &groups, table)?;
     print!("{}", format_table(&data.table));
     for f in &data.findings {
         let verdict = match f.agrees {

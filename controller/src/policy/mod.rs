@@ -21,7 +21,7 @@ pub use select::{
     ActionSelector, AutoSelector, AutoTerms, Choice, InteractiveSelector, ScheduleSelector,
     Selected, SelectionContext, auto_terms,
 };
-pub use tap::{TapOutcome, decide_tap};
+pub use tap::{TapMemory, TapOutcome, decide_tap};
 
 mod action;
 mod operator;

@@ -23,15 +23,71 @@ pub enum TapOutcome {
     },
 }
 
-/// The tap target ([`Vision::tap_target`], a random one of tied cells), or nothing when no
-/// cell differs.
+/// Which cells a run's taps have exhausted (`tap.exhausted_gain`): a cell whose last tap
+/// did not lower its `|Ĩ_k - Ĩ*|` by the gain is skipped while its difference stays within
+/// `tap.readmit_change` of what that tap left.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TapMemory {
+    /// The last tap: its cell and the difference there before it.
+    last: Option<(usize, f64)>,
+    /// Exhausted cells and the difference each showed right after its last tap.
+    exhausted: Vec<(usize, f64)>,
+}
+
+impl TapMemory {
+    /// Updates the memory from the image after the last tap, and returns the cells to skip
+    /// (empty when the rule is off).
+    fn skip(&mut self, vision: &Vision, current: &Frame, desired: &Frame) -> Vec<bool> {
+        let p = &vision.params().tap;
+        let Some(gain) = p.exhausted_gain else {
+            return Vec::new();
+        };
+        let (now, goal) = (current.tap_image(), desired.tap_image());
+        if let Some((cell, before)) = self.last.take()
+            && let Some(after) = now.difference_at(goal, cell)
+            && after > before - gain
+        {
+            self.exhausted.retain(|(c, _)| *c != cell);
+            self.exhausted.push((cell, after));
+        }
+        self.exhausted.retain(|(cell, then)| {
+            now.difference_at(goal, *cell)
+                .is_some_and(|d| (d - then).abs() <= p.readmit_change)
+        });
+        let mut skip = vec![false; now.values.len()];
+        for (cell, _) in &self.exhausted {
+            if let Some(s) = skip.get_mut(*cell) {
+                *s = true;
+            }
+        }
+        skip
+    }
+
+    /// The cells now skipped, row-major indices.
+    pub fn exhausted_cells(&self) -> Vec<usize> {
+        self.exhausted.iter().map(|(c, _)| *c).collect()
+    }
+}
+
+/// The tap target ([`Vision::tap_target`], a random one of tied cells) among the cells
+/// `memory` does not skip (all cells when it would skip every one that differs), or nothing
+/// when no cell differs.
 pub fn decide_tap<R: Rng + ?Sized>(
     vision: &Vision,
     current: &Frame,
     desired: &Frame,
+    memory: &mut TapMemory,
     rng: &mut R,
 ) -> Result<TapOutcome> {
-    let target = vision.tap_target(current, desired, rng)?;
+    let skip = memory.skip(vision, current, desired);
+    let mut target = vision.tap_target_skipping(current, desired, &skip, rng);
+    if skip.iter().any(|s| *s) && target.as_ref().map_or(true, |t| t.difference <= 0.0) {
+        // Every cell that differs is exhausted: fall back to eq. 13 over all of them.
+        memory.exhausted.clear();
+        target = vision.tap_target(current, desired, rng);
+    }
+    let target = target?;
+    memory.last = Some((target.index, target.difference));
     if target.difference > 0.0 {
         Ok(TapOutcome::Tap {
             action: Action::Tap {

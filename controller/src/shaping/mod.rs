@@ -36,8 +36,8 @@ use crate::plant::interrupt::StopRequest;
 use crate::plant::{CameraFrame, Plant, PlantWallTimes};
 use crate::policy::{
     ActionSelector, AutoSelector, Choice, InteractiveSelector, Operator, Orientation, PushModel,
-    PushOutcome, PushPolicy, ScheduleSelector, SelectionContext, TapOutcome, TerminalOperator,
-    decide_tap,
+    PushOutcome, PushPolicy, ScheduleSelector, SelectionContext, TapMemory, TapOutcome,
+    TerminalOperator, decide_tap,
 };
 use crate::servo::{Executor, LegName, ServoError, home_plan, plan_action};
 use crate::vision::{Frame, Vision, Workspace};
@@ -183,6 +183,8 @@ struct RunState<'r> {
     recorder: &'r mut dyn Recorder,
     wall0: Instant,
     rng: SeededRng,
+    /// Cells the taps have exhausted (`tap.exhausted_gain`).
+    tap_memory: TapMemory,
     monitor: TerminationMonitor,
     iterations: Vec<IterationRecord>,
     actions: Vec<ActionRecord>,
@@ -343,6 +345,7 @@ impl Shaper {
             recorder,
             wall0,
             rng: seeded_rng(self.config.seed),
+            tap_memory: TapMemory::default(),
             monitor: TerminationMonitor::new(self.config.termination),
             iterations: Vec::new(),
             actions: Vec::new(),
@@ -571,7 +574,13 @@ impl Shaper {
                     detail: "the operator stopped the run".into(),
                 }));
             }
-            Choice::Tap => match decide_tap(&self.vision, &current, desired, &mut state.rng)? {
+            Choice::Tap => match decide_tap(
+                &self.vision,
+                &current,
+                desired,
+                &mut state.tap_memory,
+                &mut state.rng,
+            )? {
                 TapOutcome::Tap { action, target } => (action, None, None, Some(target)),
                 TapOutcome::Nothing { reason } => {
                     return self.nothing(state, plant.wall_times(), now_s, selected, reason);

@@ -128,7 +128,9 @@ impl Vision {
         let tool = tool::detect_in_mask(&masks.tool, p.segmentation.min_tool_area_px)?;
         let mut grey_mat = Mat::default();
         imgproc::cvt_color(&rgb, &mut grey_mat, imgproc::COLOR_RGB2GRAY, 0)?;
-        let tap = tap::resample_mat(&grey_mat, &p.tap)?;
+        let mut tap = tap::resample_mat(&grey_mat, &p.tap)?;
+        let cover = segment::tool_cover(&masks, COVER_OPEN_PX, 2 * p.contour.cover_margin_px + 1)?;
+        tap::mark_covered(&mut tap, &cover)?;
         let sand_pixels = opencv::core::count_non_zero(&masks.sand)?;
         Ok(Frame {
             grey: cv::to_gray_image(&grey_mat)?,
@@ -271,12 +273,24 @@ impl Vision {
         desired: &Frame,
         rng: &mut R,
     ) -> Result<TapTarget> {
+        self.tap_target_skipping(current, desired, &[], rng)
+    }
+
+    /// [`tap_target`](Self::tap_target) without the cells `i` where `skip[i]`.
+    pub fn tap_target_skipping<R: Rng + ?Sized>(
+        &self,
+        current: &Frame,
+        desired: &Frame,
+        skip: &[bool],
+        rng: &mut R,
+    ) -> Result<TapTarget> {
         check_sizes("tap target", current, desired)?;
         tap::tap_target(
             &current.tap,
             &desired.tap,
             self.workspace(),
             self.params.tap.tie_tolerance,
+            skip,
             rng,
         )
     }

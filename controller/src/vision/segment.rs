@@ -4,6 +4,7 @@
 use image::{GrayImage, RgbImage};
 use opencv::core::{self, Mat, Scalar};
 use opencv::imgproc;
+use opencv::prelude::*;
 
 use crate::cv::{self, Kernel};
 use crate::error::Result;
@@ -29,6 +30,8 @@ fn in_range(hsv: &Mat, r: &HsvRange) -> Result<Mat> {
 pub(crate) struct Masks {
     pub sand: Mat,
     pub tool: Mat,
+    /// The floor box (`segmentation.floor`), raw.
+    pub floor: Mat,
 }
 
 /// Both masks from one HSV conversion.
@@ -56,7 +59,55 @@ pub(crate) fn masks(img: &RgbImage, p: &SegmentationParams) -> Result<Masks> {
         Kernel::Ellipse,
         p.tool_kernel_px,
     )?;
-    Ok(Masks { sand, tool })
+    let floor = in_range(&hsv, &p.floor)?;
+    Ok(Masks { sand, tool, floor })
+}
+
+/// What the tool covers: the connected regions of "neither sand nor floor" (opened by
+/// `open_px`, so that the sand/floor rim drops out) that touch the tool tip, with the tip,
+/// grown by `grow_px`. That is the tip, its shaft and the arm behind it, but not a shaded patch
+/// of sand elsewhere that also falls out of both colour boxes.
+pub(crate) fn tool_cover(masks: &Masks, open_px: u32, grow_px: u32) -> Result<Mat> {
+    let mut either = Mat::default();
+    core::bitwise_or_def(&masks.sand, &masks.floor, &mut either)?;
+    let mut neither = Mat::default();
+    core::bitwise_not_def(&either, &mut neither)?;
+    let opened = cv::morph(&neither, imgproc::MORPH_OPEN, Kernel::Rect, open_px)?;
+    let mut candidates = Mat::default();
+    core::bitwise_or_def(&opened, &masks.tool, &mut candidates)?;
+    let mut labels = Mat::default();
+    let n = imgproc::connected_components(&candidates, &mut labels, 8, core::CV_32S)?;
+    let n = usize::try_from(n).unwrap_or(0);
+    let label = labels.data_typed::<i32>()?;
+    let tool = masks.tool.data_bytes()?;
+    let mut touches = vec![false; n.max(1)];
+    for (l, t) in label.iter().zip(tool) {
+        if *t > 0
+            && let Some(slot) = usize::try_from(*l).ok().and_then(|i| touches.get_mut(i))
+        {
+            *slot = true;
+        }
+    }
+    // Label 0 is the background.
+    if let Some(bg) = touches.first_mut() {
+        *bg = false;
+    }
+    let mut cover = Mat::new_rows_cols_with_default(
+        labels.rows(),
+        labels.cols(),
+        core::CV_8UC1,
+        Scalar::all(0.0),
+    )?;
+    for (out, l) in cover.data_bytes_mut()?.iter_mut().zip(label) {
+        if usize::try_from(*l)
+            .ok()
+            .and_then(|i| touches.get(i).copied())
+            == Some(true)
+        {
+            *out = 255;
+        }
+    }
+    cv::morph(&cover, imgproc::MORPH_DILATE, Kernel::Rect, grow_px)
 }
 
 /// The tool mask alone (for tool tracking at camera rate, without the sand's morphology).

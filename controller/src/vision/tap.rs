@@ -37,6 +37,12 @@ pub struct TapImage {
     pub cell_height_px: f64,
     /// Mean grey level (0..=255) per cell, row-major.
     pub values: Vec<f32>,
+    /// Cells the tool covers (its tip, shaft and arm; row-major; empty: none known). Their
+    /// grey level is the tool's, not the sand's: the tool sits at the home pixel in `I_k` and
+    /// `I*` only to within the servo's tolerance, so without this the largest `|Ĩ_k - Ĩ*|`
+    /// can be the tool's own outline.
+    #[serde(default)]
+    pub covered: Vec<bool>,
 }
 
 impl TapImage {
@@ -55,15 +61,29 @@ impl TapImage {
         ]
     }
 
-    /// `||Ĩ_a - Ĩ_b||` (Euclidean, grey levels): the tap term of the Discussion's automatic
-    /// action selection.
+    /// `|Ĩ_a - Ĩ_b|` at cell `i` (row-major), grey levels.
+    pub fn difference_at(&self, other: &TapImage, i: usize) -> Option<f64> {
+        Some(f64::from(
+            (self.values.get(i)? - other.values.get(i)?).abs(),
+        ))
+    }
+
+    /// Whether cell `i` (row-major) is covered by the tool here.
+    pub fn is_covered(&self, i: usize) -> bool {
+        self.covered.get(i).copied().unwrap_or(false)
+    }
+
+    /// `||Ĩ_a - Ĩ_b||` (Euclidean, grey levels) over the cells the tool covers in neither
+    /// image: the tap term of the Discussion's automatic action selection.
     pub fn distance(&self, other: &TapImage) -> Result<f64> {
         self.check_same(other)?;
         Ok(self
             .values
             .iter()
             .zip(&other.values)
-            .map(|(a, b)| f64::from(a - b).powi(2))
+            .enumerate()
+            .filter(|(i, _)| !self.is_covered(*i) && !other.is_covered(*i))
+            .map(|(_, (a, b))| f64::from(a - b).powi(2))
             .sum::<f64>()
             .sqrt())
     }
@@ -123,7 +143,36 @@ pub(crate) fn resample_mat(
         cell_width_px: f64::from(w) / f64::from(cols),
         cell_height_px: f64::from(h) / f64::from(rows),
         values,
+        covered: Vec::new(),
     })
+}
+
+/// Share of a cell the tool must cover to take it out of the tap feature (1 %: a few pixels of
+/// the tool's outline already move its mean grey level by more than the sand's texture).
+const COVERED_SHARE: f32 = 0.01;
+
+/// Marks the cells of `tap` that `cover` (255 = covered, the image's size) touches.
+pub(crate) fn mark_covered(tap: &mut TapImage, cover: &Mat) -> Result<()> {
+    let mut f = Mat::default();
+    cover.convert_to(&mut f, core::CV_32F, 1.0 / 255.0, 0.0)?;
+    let mut small = Mat::default();
+    imgproc::resize(
+        &f,
+        &mut small,
+        Size::new(
+            i32::try_from(tap.cols).unwrap_or(1),
+            i32::try_from(tap.rows).unwrap_or(1),
+        ),
+        0.0,
+        0.0,
+        imgproc::INTER_AREA,
+    )?;
+    tap.covered = small
+        .data_typed::<f32>()?
+        .iter()
+        .map(|v| *v > COVERED_SHARE)
+        .collect();
+    Ok(())
 }
 
 /// Where to tap.
@@ -131,6 +180,9 @@ pub(crate) fn resample_mat(
 pub struct TapTarget {
     /// The chosen cell `[col, row]` of `Ĩ`.
     pub cell: [usize; 2],
+    /// Its row-major index.
+    #[serde(default)]
+    pub index: usize,
     /// Centre `[u, v]` of that cell in the image, px: the tap pixel `T`.
     pub at_px: [f64; 2],
     /// `|Ĩ_k - Ĩ*|` at that cell, grey levels.
@@ -140,22 +192,29 @@ pub struct TapTarget {
 }
 
 /// The tap target (eq. 13): the cell of largest `|Ĩ_k - Ĩ*|` whose centre lies in the
-/// workspace, a random one of the ties.
+/// workspace and that the tool covers in neither image, a random one of the ties. Cells `i`
+/// with `skip[i]` are left out (see [`crate::policy::TapMemory`]); `skip` may be shorter
+/// than the cells (the rest are kept).
 pub fn tap_target<R: Rng + ?Sized>(
     current: &TapImage,
     desired: &TapImage,
     workspace: &Workspace,
     tie_tolerance: f64,
+    skip: &[bool],
     rng: &mut R,
 ) -> Result<TapTarget> {
     current.check_same(desired)?;
     let mut cells: Vec<(usize, usize, f64)> = Vec::new();
     for row in 0..current.rows {
         for col in 0..current.cols {
-            if !workspace.contains(current.cell_center_px(col, row)) {
+            let i = row * current.cols + col;
+            if !workspace.contains(current.cell_center_px(col, row))
+                || current.is_covered(i)
+                || desired.is_covered(i)
+                || skip.get(i).copied().unwrap_or(false)
+            {
                 continue;
             }
-            let i = row * current.cols + col;
             let d = f64::from((current.values[i] - desired.values[i]).abs());
             cells.push((col, row, d));
         }
@@ -172,6 +231,7 @@ pub fn tap_target<R: Rng + ?Sized>(
     let ties: Vec<&(usize, usize, f64)> = cells.iter().filter(|c| c.2 >= max - tol).collect();
     let &(col, row, difference) = ties[rng.random_range(0..ties.len())];
     Ok(TapTarget {
+        index: row * current.cols + col,
         cell: [col, row],
         at_px: current.cell_center_px(col, row),
         difference,
