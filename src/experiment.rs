@@ -28,6 +28,9 @@ use sandservo_sim::render::{CameraEffects, RenderConfig};
 use sandservo_sim::scenario;
 
 use crate::report::{self, ReportFiles};
+
+/// A set-up shared by the runs of one scene and seed ([`Checked::build_shared`]).
+pub type SharedSetup = std::sync::Mutex<Option<scenario::SceneSetup>>;
 use crate::truth::{TruthProbe, TruthRecord};
 
 /// A scene name as a folder name: ASCII letters, digits, `-`, `_` and inner `.` kept, anything
@@ -105,7 +108,9 @@ impl Experiment {
 
     /// Builds the controller and loads the learned model (when given or needed), and checks
     /// everything that does not need the sand.
-    pub fn check(self, stop: &StopRequest) -> Result<Checked> {
+    pub fn check(mut self, stop: &StopRequest) -> Result<Checked> {
+        // The run's seed is the sand's packing too, as `run --seed` makes it.
+        self.scene.seed = self.seed();
         let scene = &self.scene;
         let collect = match &self.collect {
             Some(dir) => Some(CollectTarget {
@@ -157,14 +162,36 @@ impl Checked {
 
     /// Settles the sand and makes `I*` (the set-up; tens of seconds on a full-size scene).
     pub fn build(self, stop: &StopRequest) -> Result<Built> {
+        self.build_shared(stop, None)
+    }
+
+    /// [`build`](Self::build), sharing the set-up through `shared` with the other runs of
+    /// the same scene and seed: the first one makes it (the others wait for it), the others
+    /// start from it (the same world, bit for bit: `scenario::prepare_from`).
+    pub fn build_shared(self, stop: &StopRequest, shared: Option<&SharedSetup>) -> Result<Built> {
         let t0 = Instant::now();
         let scene = &self.experiment.scene;
         let render = RenderConfig {
             effects: CameraEffects::realsense(self.experiment.seed()),
             ..RenderConfig::default()
         };
-        let prepared = scenario::prepare(scene, SimConfig::default(), render)
-            .with_context(|| format!("preparing scene `{}`", scene.name))?;
+        let sim = SimConfig::default();
+        let prepared = match shared {
+            None => scenario::prepare(scene, sim, render),
+            Some(slot) => {
+                let mut setup = slot
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                match setup.as_ref() {
+                    Some(s) => scenario::prepare_from(scene, sim, render, s),
+                    None => scenario::prepare_with_setup(scene, sim, render).map(|(p, s)| {
+                        *setup = Some(s);
+                        p
+                    }),
+                }
+            }
+        }
+        .with_context(|| format!("preparing scene `{}`", scene.name))?;
         let desired_truth = prepared.desired_heightmap.clone();
         let grains = prepared.world.grain_count();
         let (plant, desired) = SimPlant::from_scenario(prepared, scene, SimPlantConfig::default())

@@ -9,6 +9,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use sandservo_controller::Params;
@@ -20,7 +21,7 @@ use sandservo_controller::shaping::{
 use sandservo_scenes::{PushStrategy, Scene, TerminationRule};
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::{Experiment, folder_name};
+use crate::experiment::{Experiment, SharedSetup, folder_name};
 use crate::report::{self, serde_name};
 use crate::truth::TruthRecord;
 
@@ -38,7 +39,7 @@ pub struct Cell {
 }
 
 /// What to benchmark.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct PolicyBench {
     /// The scenes (validated).
     pub scenes: Vec<Scene>,
@@ -60,6 +61,36 @@ pub struct PolicyBench {
     pub model: Option<PathBuf>,
     /// The benchmark's folder.
     pub out: PathBuf,
+    /// Set-ups shared by the cells of one scene and seed (made once per pair: the strategies
+    /// start from the same settled sand and `I*`).
+    pub setups: SetupCache,
+}
+
+/// The set-ups of a benchmark's (scene, seed) pairs, each made by the first cell that needs it
+/// and dropped once the last cell of its pair has taken it.
+#[derive(Debug, Default)]
+pub struct SetupCache {
+    slots: std::sync::Mutex<BTreeMap<(usize, u64), (usize, Arc<SharedSetup>)>>,
+}
+
+impl SetupCache {
+    /// The slot of `cell`'s (scene, seed) pair; `users` is how many cells the pair has.
+    fn take(&self, cell: &Cell, users: usize) -> Arc<SharedSetup> {
+        let mut slots = self
+            .slots
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let key = (cell.scene, cell.seed);
+        let (left, slot) = slots
+            .entry(key)
+            .or_insert_with(|| (users, Arc::new(SharedSetup::default())));
+        *left = left.saturating_sub(1);
+        let slot = Arc::clone(slot);
+        if slots.get(&key).is_some_and(|(left, _)| *left == 0) {
+            slots.remove(&key);
+        }
+        slot
+    }
 }
 
 /// One run's figures (a row of `runs.csv`).
@@ -313,6 +344,13 @@ impl PolicyBench {
         stop: &StopRequest,
         on_iteration: &mut dyn FnMut(&IterationRecord),
     ) -> Result<(RunRow, bool)> {
+        // Every cell takes its pair's slot, finished or not, so that the last one frees it.
+        let users = self
+            .cells()
+            .iter()
+            .filter(|c| (c.scene, c.seed) == (cell.scene, cell.seed))
+            .count();
+        let shared = self.setups.take(cell, users);
         let experiment = Experiment {
             scene: self.scenes[cell.scene].clone(),
             params: self.params.clone(),
@@ -337,7 +375,9 @@ impl PolicyBench {
         if stop.requested().is_some() {
             bail!("stopped before it started");
         }
-        let outcome = checked.build(stop)?.run(on_iteration)?;
+        let outcome = checked
+            .build_shared(stop, Some(&shared))?
+            .run(on_iteration)?;
         Ok((RunRow::new(&outcome.summary, Some(&outcome.truth)), false))
     }
 

@@ -126,6 +126,7 @@ impl SuiteScenes {
             termination: None,
             model: runs.model,
             out: runs.out,
+            setups: Default::default(),
         }
     }
 }

@@ -7,7 +7,6 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 use sandservo::policy_bench::TableRow;
 
@@ -119,19 +118,57 @@ fn the_table_is_the_mean_of_the_runs_and_a_rerun_reads_them_back() {
         "{test}: a line per run:\n{stderr}"
     );
 
-    // A rerun reads the finished runs back: the same table, at once.
-    let t = Instant::now();
+    // The two strategies of a seed shared one set-up (the settled sand and I*); a run made
+    // alone, with its own set-up, is the same run: the packing is the seed's, as for `run`.
+    let alone = out.join("alone");
+    let single = Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .args([
+            "run",
+            "push_small",
+            "--strategy",
+            "average",
+            "--seed",
+            "2",
+            "--max-iters",
+            "1",
+            "--termination",
+            "budget",
+            "--out",
+        ])
+        .arg(&alone)
+        .output()
+        .expect("sandservo runs");
+    assert!(
+        single.status.success(),
+        "{}",
+        String::from_utf8_lossy(&single.stderr)
+    );
+    let benched = json(
+        &out.join("push_small")
+            .join("average-s2")
+            .join("summary.json"),
+    );
+    assert_eq!(
+        json(&alone.join("summary.json"))["errors"],
+        benched["errors"],
+        "{test}: a benched run equals the same run alone"
+    );
+    let _ = std::fs::remove_dir_all(&alone);
+
+    // A rerun reads the finished runs back: the same table, none run again.
     let again = bench(&out, &[]);
     assert!(
         again.status.success(),
         "{}",
         String::from_utf8_lossy(&again.stderr)
     );
-    assert!(
-        t.elapsed() < Duration::from_secs(10),
+    assert_eq!(
+        String::from_utf8_lossy(&again.stderr)
+            .matches("finished earlier")
+            .count(),
+        4,
         "{test}: nothing rerun"
     );
-    assert!(String::from_utf8_lossy(&again.stderr).contains("finished earlier"));
     let table_again: Vec<TableRow> =
         serde_json::from_value(json(&out.join("table.json"))).expect("table.json");
     assert_eq!(table_again, table, "{test}: the same table");
@@ -146,7 +183,6 @@ fn bad_flags_are_refused_before_any_sand_is_built() {
         (&["--jobs", "0"][..], "--jobs 0"),
         (&["--strategies", "max,max"][..], "listed twice"),
     ] {
-        let t = Instant::now();
         let o = Command::new(env!("CARGO_BIN_EXE_sandservo"))
             .args(["bench-policies", "--scenes", "push_small", "--out"])
             .arg(&out)
@@ -156,7 +192,10 @@ fn bad_flags_are_refused_before_any_sand_is_built() {
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{extra:?} refused");
         assert!(stderr.contains(needle), "{extra:?}: names it: {stderr}");
-        assert!(t.elapsed() < Duration::from_secs(5));
+        assert!(
+            !out.join("push_small").exists(),
+            "{extra:?}: refused before any run folder is made"
+        );
     }
     let o = Command::new(env!("CARGO_BIN_EXE_sandservo"))
         .args(["bench-policies", "--scenes", "no_such_scene", "--out"])

@@ -62,13 +62,45 @@ pub fn apply_scripted_target(world: &mut SandWorld, scene: &Scene) -> Result<(),
 
 /// Builds the world, the renderer and the desired image of `scene`.
 pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Scenario, SimError> {
+    prepare_with_setup(scene, sim, render).map(|(scenario, _)| scenario)
+}
+
+/// What [`prepare`] computes that depends only on the scene (its seed included) and the
+/// renderer's configuration: the settled world's state, `I*` and its ground truth. Several
+/// runs of one scene and seed (the strategies of a benchmark) share it through
+/// [`prepare_from`], which skips the settling and the scripted target.
+#[derive(Clone)]
+pub struct SceneSetup {
+    /// The settled initial world, as [`SandWorld::snapshot_bytes`].
+    world_state: Vec<u8>,
+    desired: RgbImage,
+    desired_heightmap: Option<Heightmap>,
+}
+
+impl std::fmt::Debug for SceneSetup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SceneSetup")
+            .field("world_state_bytes", &self.world_state.len())
+            .field("desired_px", &self.desired.dimensions())
+            .finish_non_exhaustive()
+    }
+}
+
+/// [`prepare`], also returning the set-up for [`prepare_from`].
+pub fn prepare_with_setup(
+    scene: &Scene,
+    sim: SimConfig,
+    render: RenderConfig,
+) -> Result<(Scenario, SceneSetup), SimError> {
     let mut world = SandWorld::with_config(scene, sim)?;
     let camera = Camera::from_spec(&scene.camera).map_err(|e| invalid("camera", e.to_string()))?;
     let mut renderer = Renderer::new(&camera, render)?;
     let home = home_position_m(scene)?;
+    // Taking the snapshot restores the world from it, so this world and every one made from
+    // the set-up continue alike.
+    let start = world.snapshot_bytes()?;
     let (desired, desired_heightmap) = match &scene.target {
         Target::Scripted { .. } => {
-            let start = world.snapshot_bytes()?;
             apply_scripted_target(&mut world, scene)?;
             // `I*` is a photograph of its own: its sensor noise is a draw no frame of the
             // run repeats.
@@ -100,10 +132,41 @@ pub fn prepare(scene: &Scene, sim: SimConfig, render: RenderConfig) -> Result<Sc
     // The renderer's frame counter restarts so that the run's camera effects do not depend on
     // how the desired image was made.
     renderer.set_frame_index(0);
+    let setup = SceneSetup {
+        world_state: start,
+        desired: desired.clone(),
+        desired_heightmap: desired_heightmap.clone(),
+    };
+    Ok((
+        Scenario {
+            world,
+            renderer,
+            desired,
+            desired_heightmap,
+        },
+        setup,
+    ))
+}
+
+/// The scenario [`prepare`] makes for `scene`, from a set-up [`prepare_with_setup`] made for
+/// the same scene and render configuration: the same world, bit for bit, without settling the
+/// sand or making `I*` again. A set-up of another scene is refused when its grains differ.
+pub fn prepare_from(
+    scene: &Scene,
+    sim: SimConfig,
+    render: RenderConfig,
+    setup: &SceneSetup,
+) -> Result<Scenario, SimError> {
+    let mut world = SandWorld::unsettled(scene, sim)?;
+    world.restore_bytes(&setup.world_state)?;
+    let camera = Camera::from_spec(&scene.camera).map_err(|e| invalid("camera", e.to_string()))?;
+    let mut renderer = Renderer::new(&camera, render)?;
+    world.place_tool(home_position_m(scene)?, 0.0)?;
+    renderer.set_frame_index(0);
     Ok(Scenario {
         world,
         renderer,
-        desired,
-        desired_heightmap,
+        desired: setup.desired.clone(),
+        desired_heightmap: setup.desired_heightmap.clone(),
     })
 }

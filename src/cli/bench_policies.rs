@@ -92,6 +92,7 @@ pub fn run(args: &Args) -> Result<()> {
         termination: args.termination,
         model: args.model.clone(),
         out: args.out.clone(),
+        setups: Default::default(),
     };
     let (rows, failures, stop) = run_all(&bench, jobs)?;
     let table = bench.write_tables(&rows)?;

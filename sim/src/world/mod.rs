@@ -94,6 +94,16 @@ impl SandWorld {
 
     /// As [`SandWorld::from_scene`], with explicit solver and speed settings.
     pub fn with_config(scene: &Scene, config: SimConfig) -> Result<SandWorld, SimError> {
+        let mut world = SandWorld::unsettled(scene, config)?;
+        let settle = world.config.settle_time_s;
+        world.settle(settle, settle)?;
+        Ok(world)
+    }
+
+    /// The scene's world as [`with_config`](Self::with_config) builds it, before it settles:
+    /// the grains where they are rained from. Restoring a snapshot of a settled world of the
+    /// same scene into it skips the settling (a set-up shared by several runs).
+    pub fn unsettled(scene: &Scene, config: SimConfig) -> Result<SandWorld, SimError> {
         check_workspace_reachable(scene, &ToolShape::default())?;
         let material = SandMaterial::from_spec(&scene.material)?;
         init::check_grain_budget(
@@ -108,15 +118,12 @@ impl SandWorld {
             scene.seed,
         );
         let tool_start = home_position_m(scene)?;
-        let mut world = SandWorld::builder(material, sandbox_view(scene)?, &centers)
+        SandWorld::builder(material, sandbox_view(scene)?, &centers)
             .config(config)
             .base_yaw_rad(scene.robot.base_yaw_rad)
             .seed(scene.seed)
             .tool_start_m(tool_start)
-            .build()?;
-        let settle = world.config.settle_time_s;
-        world.settle(settle, settle)?;
-        Ok(world)
+            .build()
     }
 
     /// The material.
