@@ -478,13 +478,20 @@ fn push_tap_findings(pts: &[&Curve]) -> Vec<Finding> {
     let mut later_and_lower = true;
     for c in pts.iter().take(2) {
         for (i, r) in c.runs.iter().enumerate() {
-            let relaxed = rule_stop(r, 0.005).or_else(|| r.last().map(|e| (r.len(), *e)));
+            let fired = rule_stop(r, 0.005);
+            let relaxed = fired.or_else(|| r.last().map(|e| (r.len(), *e)));
+            let how = if fired.is_some() {
+                "the relaxed rule stops it"
+            } else {
+                "the relaxed rule never fires, the budget ends it"
+            };
             let strict = rule_stop(r, 0.0);
             match (relaxed, strict) {
                 (Some((kr, er)), Some((ks, es))) => {
                     later_and_lower &= kr > ks && er < es;
                     stops.push(format!(
-                        "{} run {}: relaxed k = {kr} (e = {er:.3}), strict k = {ks} (e = {es:.3})",
+                        "{} run {}: {how} at k = {kr} (e = {er:.3}); the strict rule would at \
+                         k = {ks} (e = {es:.3})",
                         c.scene,
                         i + 1
                     ));
@@ -492,7 +499,7 @@ fn push_tap_findings(pts: &[&Curve]) -> Vec<Finding> {
                 (Some((kr, er)), None) => {
                     later_and_lower = false;
                     stops.push(format!(
-                        "{} run {}: relaxed k = {kr} (e = {er:.3}), the strict rule never fires",
+                        "{} run {}: {how} at k = {kr} (e = {er:.3}); the strict rule never fires",
                         c.scene,
                         i + 1
                     ));

@@ -3,33 +3,18 @@
 //! sand; the same seed gives the same actions and error trajectory. The controller sees only
 //! rendered images and the tool height; ground truth is read here for the checks alone.
 
+mod common;
+
 use sandservo::controller::Params;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::policy::Action;
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
 use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
 use sandservo::sim::camera::Camera;
-use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
-use sandservo::sim::scenario::{self, Scenario, TRUTH_CELL_M};
-use sandservo::sim::{SimConfig, SimError};
+use sandservo::sim::scenario::TRUTH_CELL_M;
 use sandservo::truth::TruthProbe;
 
-/// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
-/// require one.
-fn prepare(scene: &Scene) -> Option<Scenario> {
-    match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
-        Ok(s) => Some(s),
-        // Skip only for the documented reason (no wgpu adapter, and CI does not require one);
-        // any other failure is a bug in the scene or the physics.
-        Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
-            if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
-        {
-            eprintln!("skipped: {e}");
-            None
-        }
-        Err(e) => panic!("scenario {}: {e}", scene.name),
-    }
-}
+use common::prepare_or_skip as prepare;
 
 /// Runs `scene` on the simulator; also returns the plant (ground truth) and the initial
 /// heightmap.

@@ -6,22 +6,16 @@
 mod common;
 
 use sandservo::scenes::{Scene, ScriptedAction};
-use sandservo::sim::render::{ENV_REQUIRE_ADAPTER, RenderConfig, RenderError};
+use sandservo::sim::SimConfig;
+use sandservo::sim::render::RenderConfig;
 use sandservo::sim::scenario::{self, Scenario};
 use sandservo::sim::script::{ScriptParams, run_action};
-use sandservo::sim::{SimConfig, SimError};
 
 fn with_setup(scene: &Scene) -> Option<(Scenario, scenario::SceneSetup)> {
-    match scenario::prepare_with_setup(scene, SimConfig::default(), RenderConfig::default()) {
-        Ok(s) => Some(s),
-        Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
-            if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
-        {
-            eprintln!("skipped: {e}");
-            None
-        }
-        Err(e) => panic!("scenario {}: {e}", scene.name),
-    }
+    common::or_skip(
+        &scene.name,
+        scenario::prepare_with_setup(scene, SimConfig::default(), RenderConfig::default()),
+    )
 }
 
 fn step_and_look(s: &mut Scenario, scene: &Scene) -> (Vec<u8>, Vec<[f32; 3]>) {

@@ -16,7 +16,16 @@ pub const ENV_REQUIRE_BROWSER: &str = "SANDSERVO_REQUIRE_BROWSER";
 /// The scenario, or `None` (with a message) when no wgpu adapter exists and CI does not
 /// require one; any other failure is a bug in the scene or the physics.
 pub fn prepare_or_skip(scene: &Scene) -> Option<Scenario> {
-    match scenario::prepare(scene, SimConfig::default(), RenderConfig::default()) {
+    or_skip(
+        &scene.name,
+        scenario::prepare(scene, SimConfig::default(), RenderConfig::default()),
+    )
+}
+
+/// `result`'s value, or `None` (with a message) when it failed for want of a wgpu adapter and
+/// CI does not require one; any other failure panics, naming `what`.
+pub fn or_skip<T>(what: &str, result: Result<T, SimError>) -> Option<T> {
+    match result {
         Ok(s) => Some(s),
         Err(e @ SimError::Render(RenderError::NoAdapter { .. }))
             if !std::env::var(ENV_REQUIRE_ADAPTER).is_ok_and(|v| v == "1") =>
@@ -24,7 +33,7 @@ pub fn prepare_or_skip(scene: &Scene) -> Option<Scenario> {
             eprintln!("skipped: {e}");
             None
         }
-        Err(e) => panic!("scenario {}: {e}", scene.name),
+        Err(e) => panic!("scenario {what}: {e}"),
     }
 }
 
