@@ -70,7 +70,14 @@ pub struct PolicyBench {
 /// and dropped once the last cell of its pair has taken it.
 #[derive(Debug, Default)]
 pub struct SetupCache {
-    slots: std::sync::Mutex<BTreeMap<(usize, u64), (usize, Arc<SharedSetup>)>>,
+    slots: std::sync::Mutex<BTreeMap<(usize, u64), SetupSlot>>,
+}
+
+/// One (scene, seed) pair's set-up and how many of its cells have yet to take it.
+#[derive(Debug)]
+struct SetupSlot {
+    users_left: usize,
+    setup: Arc<SharedSetup>,
 }
 
 impl SetupCache {
@@ -81,15 +88,16 @@ impl SetupCache {
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         let key = (cell.scene, cell.seed);
-        let (left, slot) = slots
-            .entry(key)
-            .or_insert_with(|| (users, Arc::new(SharedSetup::default())));
-        *left = left.saturating_sub(1);
-        let slot = Arc::clone(slot);
-        if slots.get(&key).is_some_and(|(left, _)| *left == 0) {
+        let slot = slots.entry(key).or_insert_with(|| SetupSlot {
+            users_left: users,
+            setup: Arc::new(SharedSetup::default()),
+        });
+        slot.users_left = slot.users_left.saturating_sub(1);
+        let setup = Arc::clone(&slot.setup);
+        if slot.users_left == 0 {
             slots.remove(&key);
         }
-        slot
+        setup
     }
 }
 
