@@ -878,7 +878,8 @@ mod tests {
             "{f:?}"
         );
         assert!(
-            f[6].testbed.contains("strict k = 3 (e = 0.553)"),
+            f[6].testbed
+                .contains("the strict rule would at k = 3 (e = 0.553)"),
             "{}",
             f[6].testbed
         );

@@ -63,9 +63,10 @@ impl TapMemory {
         skip
     }
 
-    /// The cells now skipped, row-major indices.
-    pub fn exhausted_cells(&self) -> Vec<usize> {
-        self.exhausted.iter().map(|(c, _)| *c).collect()
+    /// Forgets the last tap: another action came after it, so the next image does not show
+    /// what that tap did alone.
+    pub fn another_action(&mut self) {
+        self.last = None;
     }
 }
 

@@ -587,6 +587,7 @@ impl Shaper {
                 }
             },
             Choice::Push(strategy) => {
+                state.tap_memory.another_action();
                 match self
                     .push
                     .decide(strategy, &self.vision, &current, desired, &mut state.rng)?
