@@ -48,19 +48,16 @@ pub struct SuiteScenes {
 
 /// The paper's scenes: the letters (issue 11's candidates), `tap_1..3` and `pt_1..3`.
 pub fn paper_scenes() -> Result<SuiteScenes> {
-    let builtin = |names: &[&str]| -> Result<Vec<Scene>> {
+    let candidates = |names: &[&str]| -> Result<Vec<Scene>> {
         names
             .iter()
-            .map(|n| Scene::builtin(n).with_context(|| format!("scene {n}")))
+            .map(|n| Scene::letter_candidate(n).with_context(|| format!("scene {n}")))
             .collect()
     };
     Ok(SuiteScenes {
-        push: ["push_c_letter", "push_e_letter", "push_sigma_letter"]
-            .iter()
-            .map(|n| Scene::letter_candidate(n).with_context(|| format!("letter scene {n}")))
-            .collect::<Result<_>>()?,
-        tap: builtin(&["tap_1", "tap_2", "tap_3"])?,
-        push_tap: builtin(&["pt_1", "pt_2", "pt_3"])?,
+        push: candidates(&["push_c_letter", "push_e_letter", "push_sigma_letter"])?,
+        tap: candidates(&["tap_1", "tap_2", "tap_3"])?,
+        push_tap: candidates(&["pt_1", "pt_2", "pt_3"])?,
     })
 }
 

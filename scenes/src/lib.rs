@@ -456,6 +456,31 @@ const BUILTINS: &[BuiltinScene] = &[
         toml: include_str!("../scenes/tap_small.toml"),
     },
     BuiltinScene {
+        name: "pt_small",
+        toml: include_str!("../scenes/pt_small.toml"),
+    },
+];
+
+/// The paper's letters as candidate scenes (issue 11): full-size flat beds shaped toward the
+/// real C, E and Σ by scripted pushes. Not built in (their pushed contours are rougher than
+/// the real ones on some packings), but embedded so that suites run them from any folder.
+const LETTER_CANDIDATES: &[BuiltinScene] = &[
+    BuiltinScene {
+        name: "push_c_letter",
+        toml: include_str!("../letters/push_c_letter.toml"),
+    },
+    BuiltinScene {
+        name: "push_e_letter",
+        toml: include_str!("../letters/push_e_letter.toml"),
+    },
+    BuiltinScene {
+        name: "push_sigma_letter",
+        toml: include_str!("../letters/push_sigma_letter.toml"),
+    },
+    // The tapping and push+tap experiments (issue 14) are candidates too: their desired
+    // images lie nearer their initial ones than issue 10's contract on the error's scale
+    // asks (e 0.47 on tap_1, target 0.5-0.8: taps change the image little).
+    BuiltinScene {
         name: "tap_1",
         toml: include_str!("../scenes/tap_1.toml"),
     },
@@ -479,31 +504,9 @@ const BUILTINS: &[BuiltinScene] = &[
         name: "pt_3",
         toml: include_str!("../scenes/pt_3.toml"),
     },
-    BuiltinScene {
-        name: "pt_small",
-        toml: include_str!("../scenes/pt_small.toml"),
-    },
 ];
 
-/// The paper's letters as candidate scenes (issue 11): full-size flat beds shaped toward the
-/// real C, E and Σ by scripted pushes. Not built in (their pushed contours are rougher than
-/// the real ones on some packings), but embedded so that suites run them from any folder.
-const LETTER_CANDIDATES: &[BuiltinScene] = &[
-    BuiltinScene {
-        name: "push_c_letter",
-        toml: include_str!("../letters/push_c_letter.toml"),
-    },
-    BuiltinScene {
-        name: "push_e_letter",
-        toml: include_str!("../letters/push_e_letter.toml"),
-    },
-    BuiltinScene {
-        name: "push_sigma_letter",
-        toml: include_str!("../letters/push_sigma_letter.toml"),
-    },
-];
-
-/// The letter candidates, C, E, Σ.
+/// The candidate scenes: the letters C, E, Σ, then `tap_1..3` and `pt_1..3`.
 pub fn letter_candidates() -> &'static [BuiltinScene] {
     LETTER_CANDIDATES
 }
@@ -580,7 +583,8 @@ impl Scene {
         Scene::from_toml_str(b.toml, Path::new(&format!("builtin:{}", b.name)))
     }
 
-    /// A letter candidate by name (`push_c_letter`, `push_e_letter`, `push_sigma_letter`).
+    /// A candidate scene by name (`push_c_letter`, `push_e_letter`, `push_sigma_letter`,
+    /// `tap_1..3`, `pt_1..3`).
     pub fn letter_candidate(name: &str) -> Result<Scene, SceneError> {
         let b = LETTER_CANDIDATES
             .iter()
