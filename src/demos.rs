@@ -11,7 +11,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sandservo_controller::error::ControllerError;
 use sandservo_controller::plant::sim::SimPlant;
-use sandservo_controller::plant::{CameraFrame, Plant, PlantError, VelocityCommand};
+use sandservo_controller::plant::{
+    Arm, Camera as _, CameraFrame, Clock, PlantError, Simulation, VelocityCommand,
+};
 use sandservo_sim::camera::Camera;
 use sandservo_sim::tool::ToolCommand;
 use serde::{Deserialize, Serialize};

@@ -14,8 +14,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use sandservo_controller::Params;
-use sandservo_controller::dataset::collect::{CollectTarget, Collecting};
-use sandservo_controller::plant::interrupt::{Interruptible, StopRequest};
+use sandservo_controller::dataset::collect::{CollectTarget, Collecting, collecting};
+use sandservo_controller::plant::interrupt::{Interruptible, StopRequest, interruptible};
 use sandservo_controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo_controller::shaping::{
     Event, FolderRecorder, IterationRecord, Recorder, RunConfig, RunOptions, RunSummary, Shaper,
@@ -31,7 +31,7 @@ use crate::report::{self, ReportFiles};
 
 /// A set-up shared by the runs of one scene and seed ([`Checked::build_shared`]).
 pub type SharedSetup = std::sync::Mutex<Option<scenario::SceneSetup>>;
-use crate::truth::{TruthProbe, TruthRecord};
+use crate::truth::{TruthProbe, TruthRecord, truth_probe};
 
 /// A scene name as a folder name: ASCII letters, digits, `-`, `_` and inner `.` kept, anything
 /// else (path separators, `..`, spaces) replaced by `_`.
@@ -196,11 +196,12 @@ impl Checked {
         let grains = prepared.world.grain_count();
         let (plant, desired) = SimPlant::from_scenario(prepared, scene, SimPlantConfig::default())
             .context("simulated plant")?;
-        let plant = Interruptible::new(
-            Collecting::new(TruthProbe::new(plant, desired_truth), self.collect),
+        let plant = interruptible(
+            collecting(truth_probe(plant, desired_truth), self.collect),
             stop.clone(),
         );
-        let iou_initial = plant.inner().inner().iou_now();
+        let probe = plant.inner().inner();
+        let iou_initial = probe.hooks().iou_now(probe.inner());
         Ok(Built {
             experiment: self.experiment,
             shaper: self.shaper,
@@ -273,17 +274,19 @@ impl Built {
             .shaper
             .run(&mut self.plant, &self.desired, &mut recorder)
             .context("shaping run")?;
-        let collecting = self.plant.into_inner();
-        let collected_triplets = collecting.triplets();
-        let probe = collecting.into_inner();
-        let times = probe.plant().times();
+        let (collecting, _) = self.plant.into_parts();
+        let (probe, collector) = collecting.into_parts();
+        let collected_triplets = collector.triplets();
+        let (plant, log) = probe.into_parts();
+        let times = plant.times();
         let truth = TruthRecord {
             iou_initial: self.iou_initial,
-            iou_final: probe.iou_now(),
-            iou_per_iteration: probe.iou_per_observation().to_vec(),
-            height_rms_mm_per_iteration: probe.height_rms_mm_per_observation().to_vec(),
+            iou_final: log.iou_now(&plant),
+            iou_per_iteration: log.iou_per_observation().to_vec(),
+            height_rms_mm_per_iteration: log.height_rms_mm_per_observation().to_vec(),
+            shape_rms_mm_per_iteration: log.shape_rms_mm_per_observation().to_vec(),
             grains: self.grains,
-            grains_lost: probe.plant().world().grains_accounting().lost,
+            grains_lost: plant.world().grains_accounting().lost,
             physics_wall_secs: times.physics.as_secs_f64(),
             render_wall_secs: times.render.as_secs_f64(),
             frames_rendered: times.frames,

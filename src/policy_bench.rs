@@ -124,6 +124,9 @@ pub struct RunRow {
     pub final_iou: Option<f64>,
     /// Ground-truth heightmap RMS error to the desired state after the last action, mm.
     pub final_height_rms_mm: Option<f64>,
+    /// The same at the shape scale (10 mm box means), mm.
+    #[serde(default)]
+    pub final_shape_rms_mm: Option<f64>,
     /// Plant seconds of the loop.
     pub sim_s: f64,
     /// Wall seconds: set-up plus loop.
@@ -143,6 +146,7 @@ impl RunRow {
             final_error: summary.errors.last().copied().unwrap_or(f64::NAN),
             final_iou: truth.and_then(|t| t.iou_final),
             final_height_rms_mm: truth.and_then(|t| t.height_rms_mm_per_iteration.last().copied()),
+            final_shape_rms_mm: truth.and_then(|t| t.shape_rms_mm_per_iteration.last().copied()),
             sim_s: summary.sim_secs,
             wall_s: summary.wall_secs + truth.map_or(0.0, |t| t.setup_wall_secs),
         }
@@ -197,6 +201,9 @@ pub struct TableRow {
     pub final_iou: Option<MeanStd>,
     /// Final heightmap RMS error, mm.
     pub final_height_rms_mm: Option<MeanStd>,
+    /// Final heightmap RMS error at the shape scale, mm.
+    #[serde(default)]
+    pub final_shape_rms_mm: Option<MeanStd>,
     /// Plant seconds.
     pub sim_s: Option<MeanStd>,
     /// Wall seconds (set-up and loop).
@@ -226,6 +233,7 @@ pub fn table(rows: &[RunRow], bench: &PolicyBench) -> Vec<TableRow> {
             iterations: MeanStd::of(g.iter().map(|r| f64::from(r.k_end))),
             final_iou: MeanStd::of(g.iter().filter_map(|r| r.final_iou)),
             final_height_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_height_rms_mm)),
+            final_shape_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_shape_rms_mm)),
             sim_s: MeanStd::of(g.iter().map(|r| r.sim_s)),
             wall_s: MeanStd::of(g.iter().map(|r| r.wall_s)),
         })
@@ -397,11 +405,11 @@ impl PolicyBench {
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
         let mut runs = String::from(
             "scene,strategy,seed,termination,k_end,actions,first_error,final_error,final_iou,\
-             final_height_rms_mm,sim_s,wall_s\n",
+             final_height_rms_mm,final_shape_rms_mm,sim_s,wall_s\n",
         );
         for r in rows {
             runs.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 csv_field(&r.scene),
                 r.strategy,
                 r.seed,
@@ -412,6 +420,7 @@ impl PolicyBench {
                 r.final_error,
                 opt(r.final_iou),
                 opt(r.final_height_rms_mm),
+                opt(r.final_shape_rms_mm),
                 r.sim_s,
                 r.wall_s
             ));
@@ -422,11 +431,12 @@ impl PolicyBench {
         let mut csv = String::from(
             "scene,strategy,runs,aborted,final_error_mean,final_error_std,iterations_mean,\
              iterations_std,final_iou_mean,final_iou_std,final_height_rms_mm_mean,\
-             final_height_rms_mm_std,sim_s_mean,sim_s_std,wall_s_mean,wall_s_std\n",
+             final_height_rms_mm_std,final_shape_rms_mm_mean,final_shape_rms_mm_std,sim_s_mean,\
+             sim_s_std,wall_s_mean,wall_s_std\n",
         );
         for t in &table {
             csv.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{}\n",
                 csv_field(&t.scene),
                 t.strategy,
                 t.runs,
@@ -435,6 +445,7 @@ impl PolicyBench {
                 ms(t.iterations),
                 ms(t.final_iou),
                 ms(t.final_height_rms_mm),
+                ms(t.final_shape_rms_mm),
                 ms(t.sim_s),
                 ms(t.wall_s)
             ));
@@ -476,7 +487,7 @@ pub fn format_table(table: &[TableRow]) -> String {
         })
     };
     let mut s = format!(
-        "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15}\n",
+        "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
         "scene",
         "strategy",
         "runs",
@@ -485,12 +496,13 @@ pub fn format_table(table: &[TableRow]) -> String {
         "iterations",
         "final IoU",
         "height RMS mm",
+        "at 10 mm, mm",
         "sim s",
         "wall s"
     );
     for t in table {
         s.push_str(&format!(
-            "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15}\n",
+            "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
             t.scene,
             t.strategy,
             t.runs,
@@ -499,6 +511,7 @@ pub fn format_table(table: &[TableRow]) -> String {
             ms(t.iterations, 1),
             ms(t.final_iou, 3),
             ms(t.final_height_rms_mm, 2),
+            ms(t.final_shape_rms_mm, 2),
             ms(t.sim_s, 1),
             ms(t.wall_s, 1)
         ));

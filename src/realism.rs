@@ -347,6 +347,9 @@ pub struct ReplayStep {
     pub iou: f64,
     /// Ground-truth heightmap RMS error to the desired state, mm.
     pub height_rms_mm: f64,
+    /// The same at the shape scale (both box-averaged over
+    /// [`TRUTH_SHAPE_WINDOW_M`](scenario::TRUTH_SHAPE_WINDOW_M)), mm.
+    pub shape_rms_mm: f64,
 }
 
 /// The path of an ideal shaper: the scene's own script, shifted by [`REPLAY_SHIFT_M`], replayed
@@ -369,6 +372,7 @@ pub fn replay_path(scene: &Scene, seed: u64) -> Result<Vec<ReplayStep>> {
         .desired_heightmap
         .clone()
         .context("a scripted target has a ground-truth desired state")?;
+    let desired_shape = desired_truth.box_mean(scenario::TRUTH_SHAPE_WINDOW_M);
     let params = sandservo_sim::script::ScriptParams::from_robot(&scene.robot);
     let home = sandservo_sim::world::home_position_m(scene)?;
     let p = ErrorParams::default();
@@ -389,6 +393,10 @@ pub fn replay_path(scene: &Scene, seed: u64) -> Result<Vec<ReplayStep>> {
                 .unwrap_or(0.0),
             height_rms_mm: heights
                 .rms_difference_m(&desired_truth)
+                .map_or(f64::NAN, |m| m * 1e3),
+            shape_rms_mm: heights
+                .box_mean(scenario::TRUTH_SHAPE_WINDOW_M)
+                .rms_difference_m(&desired_shape)
                 .map_or(f64::NAN, |m| m * 1e3),
         });
     }

@@ -149,6 +149,9 @@ pub struct Curve {
     /// Each run's ground-truth heightmap RMS error to the desired state at `I_1..I_K`, mm
     /// (`truth.json`; empty for a run without ground truth).
     pub height_rms_mm: Vec<Vec<f64>>,
+    /// The same at the shape scale (10 mm box means), mm.
+    #[serde(default)]
+    pub shape_rms_mm: Vec<Vec<f64>>,
     /// Mean and std over the runs at each `k` (runs that ended earlier do not count there).
     pub mean: Vec<MeanStd>,
 }
@@ -209,14 +212,15 @@ pub fn curves(bench: &PolicyBench, groups: &BTreeMap<String, Group>) -> Result<V
             strategy: serde_name(&cell.strategy),
             runs: Vec::new(),
             height_rms_mm: Vec::new(),
+            shape_rms_mm: Vec::new(),
             mean: Vec::new(),
         });
         c.runs.push(summary.errors);
-        c.height_rms_mm.push(
-            truth
-                .map(|t| t.height_rms_mm_per_iteration)
-                .unwrap_or_default(),
-        );
+        let (height, shape) = truth
+            .map(|t| (t.height_rms_mm_per_iteration, t.shape_rms_mm_per_iteration))
+            .unwrap_or_default();
+        c.height_rms_mm.push(height);
+        c.shape_rms_mm.push(shape);
     }
     let mut out: Vec<Curve> = by.into_values().collect();
     for c in &mut out {
@@ -305,6 +309,11 @@ pub const TAP_FLAT_MAX_DROP: f64 = 0.05;
 /// level the sand" (issue 14's measure of the paper's Fig. 12).
 pub const TAP_LEVELLING_MIN_SHARE: f64 = 0.5;
 
+/// Tapping scenes whose levelling is reported but not judged. The suite issue asks that "the
+/// piles of tap_1 and tap_3 are flattened"; `tap_2` has no pile: its desired state flattens a
+/// square of loose sand and leaves the rest rough. Every other tapping scene is a pile.
+pub const TAP_LEVELLING_NOT_JUDGED: [&str; 1] = ["tap_2"];
+
 /// Iterations of the paper's last figure (only 5 of its 9 setups lasted longer).
 pub const AGGREGATE_ITERATIONS: usize = 15;
 
@@ -375,6 +384,43 @@ fn push_findings(curves: &[Curve]) -> Vec<Finding> {
     ]
 }
 
+/// How much of a height error the runs of a curve removed, first -> last image.
+#[derive(Debug, Clone, Copy)]
+struct Levelling {
+    /// Mean over runs of the first and the last error, mm.
+    first_mm: f64,
+    last_mm: f64,
+    /// Mean and least share removed over the runs.
+    mean_share: f64,
+    min_share: f64,
+}
+
+impl Levelling {
+    /// `None` when no run has a first and a last value.
+    fn of(runs: &[Vec<f64>]) -> Option<Levelling> {
+        let shares: Vec<f64> = runs
+            .iter()
+            .filter_map(|h| Some(1.0 - h.last()? / h.first()?))
+            .filter(|v| v.is_finite())
+            .collect();
+        Some(Levelling {
+            first_mm: mean_over_runs(runs, |r| r.first().copied())?,
+            last_mm: mean_over_runs(runs, |r| r.last().copied())?,
+            mean_share: MeanStd::of(shares.iter().copied())?.mean,
+            min_share: shares.iter().copied().fold(f64::INFINITY, f64::min),
+        })
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "{:.2} -> {:.2} mm ({:.0} % removed)",
+            self.first_mm,
+            self.last_mm,
+            self.mean_share * 100.0
+        )
+    }
+}
+
 fn tap_findings(taps: &[&Curve]) -> Vec<Finding> {
     const FLAT: &str = "Tapping alone does not lower e_k (Fig. 11).";
     const LEVEL: &str = "The taps level the sand where required (the side view of Fig. 12).";
@@ -402,26 +448,27 @@ fn tap_findings(taps: &[&Curve]) -> Vec<Finding> {
     });
     let mut levelled = Vec::new();
     let mut all_levelled = true;
+    let mut judged = 0;
     for c in taps {
-        let shares: Vec<f64> = c
-            .height_rms_mm
-            .iter()
-            .filter_map(|h| Some(1.0 - h.last()? / h.first()?))
-            .filter(|v| v.is_finite())
-            .collect();
-        let first = mean_over_runs(&c.height_rms_mm, |r| r.first().copied());
-        let last = mean_over_runs(&c.height_rms_mm, |r| r.last().copied());
-        match (first, last, MeanStd::of(shares.iter().copied())) {
-            (Some(a), Some(b), Some(share)) => {
-                all_levelled &= shares.iter().all(|s| *s >= TAP_LEVELLING_MIN_SHARE);
+        let pile = !TAP_LEVELLING_NOT_JUDGED.contains(&c.scene.as_str());
+        judged += usize::from(pile);
+        let grain = Levelling::of(&c.height_rms_mm);
+        match Levelling::of(&c.shape_rms_mm) {
+            Some(shape) => {
+                all_levelled &= !pile || shape.min_share >= TAP_LEVELLING_MIN_SHARE;
                 levelled.push(format!(
-                    "{}: {a:.2} -> {b:.2} mm ({:.0} % removed)",
+                    "{}{}: {} at the shape scale ({})",
                     c.scene,
-                    share.mean * 100.0
+                    if pile { "" } else { " (not judged)" },
+                    shape.describe(),
+                    grain.map_or("no 2 mm-cell record".into(), |g| format!(
+                        "{} in 2 mm cells",
+                        g.describe()
+                    ))
                 ));
             }
-            _ => {
-                all_levelled = false;
+            None => {
+                all_levelled &= !pile;
                 levelled.push(format!("{}: no ground truth", c.scene));
             }
         }
@@ -440,11 +487,14 @@ fn tap_findings(taps: &[&Curve]) -> Vec<Finding> {
             paper: LEVEL.into(),
             testbed: format!(
                 "ground-truth heightmap RMS error to the desired state, first -> last image, \
-                 mean over seeds: {} (agrees when every run removes at least {:.0} %)",
+                 mean over seeds, at the shape scale (10 mm box means: where single grains \
+                 lie does not count) and in 2 mm cells: {} (agrees when every run of a pile, \
+                 all but {}, removes at least {:.0} % at the shape scale)",
                 levelled.join("; "),
+                TAP_LEVELLING_NOT_JUDGED.join(" and "),
                 TAP_LEVELLING_MIN_SHARE * 100.0
             ),
-            agrees: Some(all_levelled),
+            agrees: (judged > 0).then_some(all_levelled),
         },
     ]
 }
@@ -748,7 +798,7 @@ pub fn write_suite_report(
     let of = |g: Group| -> Vec<&Curve> { data.curves.iter().filter(|c| c.group == g).collect() };
     let e_k = |c: &Curve| c.mean.iter().map(|m| m.mean).collect::<Vec<f64>>();
     let height = |c: &Curve| {
-        mean_per_k(&c.height_rms_mm)
+        mean_per_k(&c.shape_rms_mm)
             .iter()
             .map(|m| m.mean)
             .collect::<Vec<f64>>()
@@ -758,7 +808,7 @@ pub fn write_suite_report(
     panels_figure(
         &of(Group::Tap),
         height,
-        "height RMS error, mm",
+        "height RMS error at the shape scale (10 mm), mm",
         &out.join("suite_tap_height.png"),
     )?;
     panels_figure(
@@ -803,6 +853,7 @@ mod tests {
             mean: mean_per_k(&runs),
             runs,
             height_rms_mm: vec![h.to_vec()],
+            shape_rms_mm: vec![h.to_vec()],
         }
     }
 
@@ -849,7 +900,7 @@ mod tests {
         let mut paper_like = pushes.clone();
         paper_like.push(grouped(
             Group::Tap,
-            "t",
+            "tap_1",
             "max",
             &[0.50, 0.51, 0.49],
             &[8.0, 5.0, 3.0],
@@ -883,7 +934,13 @@ mod tests {
         // The opposite: taps lower e a lot but leave the sand, push+tap barely moves e and
         // stops where the strict rule does.
         let mut other = pushes;
-        other.push(grouped(Group::Tap, "t", "max", &[0.50, 0.40], &[8.0, 6.0]));
+        other.push(grouped(
+            Group::Tap,
+            "tap_3",
+            "max",
+            &[0.50, 0.40],
+            &[8.0, 6.0],
+        ));
         other.push(grouped(
             Group::PushTap,
             "p1",
@@ -896,6 +953,43 @@ mod tests {
             f[3..].iter().map(|f| f.agrees).collect::<Vec<_>>(),
             vec![Some(false); 4],
             "{f:?}"
+        );
+    }
+
+    #[test]
+    fn levelling_is_judged_at_the_shape_scale() {
+        // Grain-scale error halves in neither case; the shape-scale error does in the first.
+        let tap = |scene: &str, shape: &[f64]| {
+            let mut c = grouped(Group::Tap, scene, "max", &[0.5, 0.5], &[2.2, 1.5]);
+            c.shape_rms_mm = vec![shape.to_vec()];
+            c
+        };
+        let f = tap_findings(&[&tap("tap_1", &[1.5, 0.6])]);
+        assert_eq!(f[1].agrees, Some(true), "{:?}", f[1]);
+        assert!(
+            f[1].testbed
+                .contains("1.50 -> 0.60 mm (60 % removed) at the shape scale")
+                && f[1]
+                    .testbed
+                    .contains("2.20 -> 1.50 mm (32 % removed) in 2 mm cells"),
+            "{}",
+            f[1].testbed
+        );
+        let f = tap_findings(&[&tap("tap_3", &[1.5, 0.9])]);
+        assert_eq!(f[1].agrees, Some(false), "{:?}", f[1]);
+        // A run without the shape-scale series (an older truth.json) is not judged levelled.
+        let f = tap_findings(&[&tap("tap_1", &[])]);
+        assert_eq!(f[1].agrees, Some(false), "{:?}", f[1]);
+        // The square of tap_2 is reported, not judged: alone it leaves the finding unmeasured,
+        // beside a levelled pile it does not make the verdict.
+        let f = tap_findings(&[&tap("tap_2", &[1.2, 0.9])]);
+        assert_eq!(f[1].agrees, None, "{:?}", f[1]);
+        let f = tap_findings(&[&tap("tap_1", &[1.5, 0.6]), &tap("tap_2", &[1.2, 0.9])]);
+        assert_eq!(f[1].agrees, Some(true), "{:?}", f[1]);
+        assert!(
+            f[1].testbed.contains("tap_2 (not judged)"),
+            "{}",
+            f[1].testbed
         );
     }
 

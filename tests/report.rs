@@ -63,6 +63,10 @@ fn a_run_writes_a_report_whose_plotted_numbers_are_the_logged_ones() {
     let iou: Vec<f64> = serde_json::from_value(truth["iou_per_iteration"].clone()).expect("iou");
     assert_eq!(data.iou, iou, "{test}: IoU");
     assert_eq!(data.height_rms_mm.len(), iou.len(), "{test}: one RMS per k");
+    let shape: Vec<f64> =
+        serde_json::from_value(truth["shape_rms_mm_per_iteration"].clone()).expect("shape RMS");
+    assert_eq!(data.shape_rms_mm, shape, "{test}: shape-scale RMS");
+    assert_eq!(shape.len(), iou.len(), "{test}: one shape-scale RMS per k");
     assert!(
         data.height_rms_mm
             .iter()

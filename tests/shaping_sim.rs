@@ -12,7 +12,7 @@ use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Sha
 use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
 use sandservo::sim::camera::Camera;
 use sandservo::sim::scenario::TRUTH_CELL_M;
-use sandservo::truth::TruthProbe;
+use sandservo::truth::truth_probe;
 
 use common::prepare_or_skip as prepare;
 
@@ -52,7 +52,7 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         .expect("scripted target has ground truth");
     let (plant, desired) =
         SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
-    let mut probe = TruthProbe::new(plant, Some(desired_truth));
+    let mut probe = truth_probe(plant, Some(desired_truth));
     let mut shaper = Shaper::from_scene(&scene, Params::default(), &options).expect("controller");
     let summary = shaper
         .run(&mut probe, &desired, &mut MemoryRecorder::default())
@@ -60,7 +60,7 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     let e = &summary.errors;
     eprintln!(
         "e_k = {e:?}, IoU_k = {:?}, {:?}",
-        probe.iou_per_observation(),
+        probe.hooks().iou_per_observation(),
         summary.termination
     );
     assert_ne!(
@@ -71,7 +71,7 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     );
     assert!(e.len() >= 3, "at least two pushes ran: {e:?}");
     assert_eq!(
-        probe.iou_per_observation().len(),
+        probe.hooks().iou_per_observation().len(),
         e.len(),
         "one ground-truth measurement per observation"
     );
@@ -83,11 +83,11 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
         .expect("errors");
     assert!(e_best < e[0], "e_k decreases: {e:?}");
     assert!(
-        probe.iou_per_observation()[best] > probe.iou_per_observation()[0],
+        probe.hooks().iou_per_observation()[best] > probe.hooks().iou_per_observation()[0],
         "where e_k is lowest the outline is nearer the desired one: IoU {:?}",
-        probe.iou_per_observation()
+        probe.hooks().iou_per_observation()
     );
-    assert_eq!(probe.plant().world().grains_accounting().lost, 0);
+    assert_eq!(probe.inner().world().grains_accounting().lost, 0);
     // The simulated plant reports where each iteration's wall time went.
     let split = summary.wall_split().expect("iterations with actions");
     let (physics, render) = (
@@ -128,7 +128,7 @@ fn tap_small_run(params: Params) -> Option<(RunSummary, Vec<f64>, Vec<[f64; 2]>)
     let desired_truth = prepared.desired_heightmap.clone().expect("scripted target");
     let (plant, desired) =
         SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
-    let mut probe = TruthProbe::new(plant, Some(desired_truth));
+    let mut probe = truth_probe(plant, Some(desired_truth));
     let mut shaper = Shaper::from_scene(&scene, params, &options).expect("controller");
     let summary = shaper
         .run(&mut probe, &desired, &mut MemoryRecorder::default())
@@ -144,10 +144,10 @@ fn tap_small_run(params: Params) -> Option<(RunSummary, Vec<f64>, Vec<[f64; 2]>)
             Action::Push { .. } => None,
         })
         .collect();
-    assert_eq!(probe.plant().world().grains_accounting().lost, 0);
+    assert_eq!(probe.inner().world().grains_accounting().lost, 0);
     Some((
         summary,
-        probe.height_rms_mm_per_observation().to_vec(),
+        probe.hooks().height_rms_mm_per_observation().to_vec(),
         taps_m,
     ))
 }

@@ -104,6 +104,17 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
                 c.scene,
                 c.strategy
             );
+            let shape: Vec<f64> =
+                serde_json::from_value(truth["shape_rms_mm_per_iteration"].clone())
+                    .expect("shape-scale heights");
+            assert_eq!(
+                c.shape_rms_mm[seed as usize - 1],
+                shape,
+                "{test}: {} {} seed {seed} (shape scale)",
+                c.scene,
+                c.strategy
+            );
+            assert_eq!(shape.len(), heights.len(), "{test}: one of each per image");
         }
         if c.scene != "push_small" {
             // The relaxed rule (tap_small, pt_small) may stop a run before the budget.

@@ -516,6 +516,11 @@ pub struct ServoParams {
     pub tool_lost_timeout_s: f64,
     /// No new camera frame for this long stops the arm and fails the action, s.
     pub camera_timeout_s: f64,
+    /// On a plant without a [`crate::plant::Simulation`] (the arm), the pause before each
+    /// observation, with the arm stopped, s (plant clock). The paper does not give one; ours:
+    /// kinetic sand does not flow once the tool has left it, so the pause only has to outlast
+    /// the arm's own oscillation after a stop and the camera's exposure (~0.1 s).
+    pub hardware_settle_s: f64,
     /// Home pixel `H` (Fig. 8): where every `I_k` is taken, far from the sand, px.
     pub home_px: [f64; 2],
     /// Tool height at `H`, m above the floor (the scene's `travel_height_m`; the paper's tool
@@ -562,6 +567,7 @@ impl Default for ServoParams {
             leg_timeout_s: 20.0,
             tool_lost_timeout_s: 0.5,
             camera_timeout_s: 0.5,
+            hardware_settle_s: 0.5,
             home_px: [493.0, 280.0],
             home_height_m: 0.07,
             travel_height_m: 0.07,
@@ -611,6 +617,7 @@ impl ServoParams {
             check_positive(name, value, false)?;
         }
         for (name, value) in [
+            ("servo.hardware_settle_s", self.hardware_settle_s),
             ("servo.home_height_m", self.home_height_m),
             ("servo.travel_height_m", self.travel_height_m),
             ("servo.push_height_m", self.push_height_m),

@@ -8,7 +8,7 @@ mod loop_support;
 use loop_support::{HOME_PX, params, sand_left};
 use sandservo_controller::Params;
 use sandservo_controller::plant::fake::{CommandSource, FakePlant, FakePlantConfig};
-use sandservo_controller::plant::{Plant, VelocityCommand};
+use sandservo_controller::plant::{Clock, VelocityCommand};
 use sandservo_controller::policy::Action;
 use sandservo_controller::servo::{Executor, LegName, ServoError, plan_action};
 use sandservo_controller::vision::{Vision, Workspace};

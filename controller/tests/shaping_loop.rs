@@ -118,6 +118,45 @@ fn same_seed_same_actions_and_errors() {
 }
 
 #[test]
+fn a_plant_without_simulation_pauses_on_its_clock_before_each_observation() {
+    // The same bulldozer run, once as a simulation (it settles for the fake's 0.2 s) and once
+    // as hardware (the loop waits `servo.hardware_settle_s` = 0.5 s of the clock instead):
+    // the same world, so the same actions and errors, and 0.3 s more per observation.
+    let run = |simulated: bool| {
+        let mut shaper = Shaper::new(
+            config(
+                PushStrategy::Max,
+                vec![ActionKind::Push],
+                TerminationRule::Budget,
+                2,
+                3,
+            ),
+            params(),
+            Workspace::whole_image(),
+        )
+        .expect("shaper");
+        let mut c = FakePlantConfig::new(sand_left(SAND_EDGE_U), HOME_PX);
+        c.erase_below_m = Some(0.01);
+        c.simulated = simulated;
+        let mut plant = FakePlant::new(c);
+        shaper
+            .run(&mut plant, &desired_bay(50, 180, 300), &mut NullRecorder)
+            .expect("run")
+    };
+    let sim = run(true);
+    let hw = run(false);
+    assert_eq!(params().servo.hardware_settle_s, 0.5);
+    assert_eq!(sim.actions, hw.actions);
+    assert_eq!(sim.errors, hw.errors);
+    let observations = hw.errors.len() as f64;
+    let extra_s = hw.sim_secs - sim.sim_secs;
+    assert!(
+        (extra_s - 0.3 * observations).abs() < 0.05,
+        "{observations} observations, {extra_s} s more on the clock"
+    );
+}
+
+#[test]
 fn hidden_tool_aborts_the_loop_safely() {
     let mut shaper = Shaper::new(
         config(

@@ -15,6 +15,13 @@ use sandservo_scenes::{Scene, Target};
 /// Cell size of the ground-truth heightmaps kept for metrics, metres.
 pub const TRUTH_CELL_M: f64 = 0.002;
 
+/// Width of the box mean under which ground-truth heights are compared at the shape scale,
+/// metres: about three grain diameters. Below it the heightmap says which grains lie where,
+/// which no action controls (the desired state's own script, replayed 0.3 mm off, leaves
+/// 55 % of tap_1's 2 mm-cell error there); at it, features as small as half the tool's width
+/// are kept.
+pub const TRUTH_SHAPE_WINDOW_M: f64 = 0.010;
+
 /// Sand thinner than this does not count as sand in ground-truth occupancy (IoU), metres: a
 /// grain diameter, so that a lone grain rolling on the floor is floor, as on the camera.
 pub const TRUTH_MIN_HEIGHT_M: f64 = 0.003;

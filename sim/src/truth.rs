@@ -132,6 +132,49 @@ impl Heightmap {
         Some((s / n).sqrt())
     }
 
+    /// The heightmap low-passed by a square box mean `window_m` wide (rounded to an odd number
+    /// of cells, at least one; cells beyond the grid do not count): the surface at the scale a
+    /// shape is judged at, without the grain-by-grain relief beneath it.
+    pub fn box_mean(&self, window_m: f64) -> Heightmap {
+        let cells = if window_m.is_finite() && window_m > 0.0 {
+            (window_m / self.cell_m).round()
+        } else {
+            1.0
+        };
+        let half = ((cells.clamp(1.0, self.nx.max(self.ny) as f64) as usize).saturating_sub(1)) / 2;
+        if half == 0 {
+            return self.clone();
+        }
+        let (nx, ny) = (self.nx, self.ny);
+        // Separable: a running mean along x, then along y; each cell averages the cells of its
+        // window that exist.
+        let mean_1d = |src: &[f64], len: usize, at: &dyn Fn(usize) -> usize, out: &mut [f64]| {
+            let mut prefix = vec![0.0f64; len + 1];
+            for k in 0..len {
+                prefix[k + 1] = prefix[k] + src[at(k)];
+            }
+            for k in 0..len {
+                let (a, b) = (k.saturating_sub(half), (k + half).min(len - 1));
+                out[at(k)] = (prefix[b + 1] - prefix[a]) / (b + 1 - a) as f64;
+            }
+        };
+        let mut rows = vec![0.0f64; nx * ny];
+        for j in 0..ny {
+            mean_1d(&self.height_m, nx, &|i| j * nx + i, &mut rows);
+        }
+        let mut height_m = vec![0.0f64; nx * ny];
+        for i in 0..nx {
+            mean_1d(&rows, ny, &|j| j * nx + i, &mut height_m);
+        }
+        Heightmap {
+            cell_m: self.cell_m,
+            origin_m: self.origin_m,
+            nx,
+            ny,
+            height_m,
+        }
+    }
+
     /// Intersection over union of the occupancy masks (cells higher than `min_height_m`) of
     /// two heightmaps of the same grid; `None` for different grids or two empty masks.
     pub fn occupancy_iou(&self, other: &Heightmap, min_height_m: f64) -> Option<f64> {
@@ -184,5 +227,46 @@ mod tests {
         }
         let h = Heightmap::from_grains(&grains, 0.003, [0.4, 0.3], 0.002);
         assert_eq!((h.nx, h.ny), (200, 150), "ordinary floors keep their cells");
+    }
+
+    fn grid(nx: usize, ny: usize, height_m: Vec<f64>) -> Heightmap {
+        Heightmap {
+            cell_m: 0.002,
+            origin_m: [0.0, 0.0],
+            nx,
+            ny,
+            height_m,
+        }
+    }
+
+    #[test]
+    fn box_mean_averages_the_window_that_exists() {
+        // One 9 mm spike on a 5 x 4 grid of 2 mm cells, a 6 mm window (3 cells).
+        let mut h = vec![0.0; 20];
+        h[2 * 5 + 2] = 0.009;
+        let m = grid(5, 4, h).box_mean(0.006);
+        let at = |i: usize, j: usize| m.height_m[j * 5 + i];
+        assert!((at(2, 2) - 0.001).abs() < 1e-12, "centre: 9 cells");
+        assert!((at(1, 1) - 0.001).abs() < 1e-12, "a corner of its window");
+        assert!(at(0, 0).abs() < 1e-15, "out of reach");
+        // At the grid's edge the window has 2 x 3 cells.
+        assert!((at(2, 3) - 0.0015).abs() < 1e-12, "{}", at(2, 3));
+        // Volume is kept away from the edges; a flat map stays flat; a window under one cell
+        // (or a bad one) changes nothing.
+        let flat = grid(5, 4, vec![0.02; 20]);
+        assert!(
+            flat.box_mean(0.01)
+                .height_m
+                .iter()
+                .all(|v| (v - 0.02).abs() < 1e-12)
+        );
+        for w in [0.001, 0.0, f64::NAN, -1.0] {
+            assert_eq!(flat.box_mean(w), flat);
+        }
+        assert_eq!(
+            grid(5, 4, vec![0.0; 20]).box_mean(1e9).nx,
+            5,
+            "huge windows clamp"
+        );
     }
 }

@@ -164,13 +164,13 @@ pub fn run(args: &Args) -> Result<()> {
             println!();
             println!(
                 "{}: the script replayed action by action (seed {seed}): actions, e, IoU, \
-                 height RMS error (mm)",
+                 height RMS error (mm; 2 mm cells, then at the 10 mm shape scale)",
                 scene.name
             );
             for s in &steps {
                 println!(
-                    "| {} | {:.3} | {:.3} | {:.2} |",
-                    s.actions, s.error, s.iou, s.height_rms_mm
+                    "| {} | {:.3} | {:.3} | {:.2} | {:.2} |",
+                    s.actions, s.error, s.iou, s.height_rms_mm, s.shape_rms_mm
                 );
             }
             paths.insert(scene.name.clone(), serde_json::to_value(&steps)?);

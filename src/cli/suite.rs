@@ -42,7 +42,7 @@ pub struct Args {
     #[arg(long)]
     pub max_iters: Option<u32>,
     /// Other pushing scenes in place of the letters (built-in names or TOML paths,
-    /// comma-separated): a quick suite on small scenes.
+    /// comma-separated): a quick suite on small scenes (`none`: no pushing experiment).
     #[arg(long, value_delimiter = ',')]
     pub push_scenes: Vec<String>,
     /// Other tapping scenes in place of tap_1..3 (`none`: no tapping experiment).

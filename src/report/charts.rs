@@ -118,14 +118,17 @@ pub fn error_chart(data: &RunReportData, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The ground truth: IoU (top) and heightmap RMS error (bottom) against `k`.
+/// The ground truth against `k`: IoU (top), heightmap RMS error (middle) and the same at the
+/// shape scale (bottom).
 pub fn truth_chart(data: &RunReportData, path: &Path) -> Result<()> {
     let what = path.display().to_string();
-    let root = BitMapBackend::new(path, (SIZE_PX.0, 2 * SIZE_PX.1 - 80)).into_drawing_area();
+    let panel_h = SIZE_PX.1 - 40;
+    let root = BitMapBackend::new(path, (SIZE_PX.0, 3 * panel_h)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err(&what))?;
-    let (top, bottom) = root.split_vertically(SIZE_PX.1 - 40);
+    let (top, rest) = root.split_vertically(panel_h);
+    let (middle, bottom) = rest.split_vertically(panel_h);
     let kmax = (data.iou.len().max(data.height_rms_mm.len()) as u32).max(2);
-    let panels: [(&DrawingArea<_, _>, &[f64], &str, RGBColor); 2] = [
+    let panels: [(&DrawingArea<_, _>, &[f64], &str, RGBColor); 3] = [
         (
             &top,
             &data.iou,
@@ -133,10 +136,16 @@ pub fn truth_chart(data: &RunReportData, path: &Path) -> Result<()> {
             RGBColor(0, 150, 0),
         ),
         (
-            &bottom,
+            &middle,
             &data.height_rms_mm,
-            "heightmap RMS error to the desired state, mm",
+            "heightmap RMS error to the desired state (2 mm cells), mm",
             RED,
+        ),
+        (
+            &bottom,
+            &data.shape_rms_mm,
+            "the same at the shape scale (10 mm box means), mm",
+            RGBColor(150, 0, 150),
         ),
     ];
     for (area, values, label, colour) in panels {

@@ -59,6 +59,9 @@ pub struct RunReportData {
     pub iou: Vec<f64>,
     /// Ground truth: heightmap RMS error to the desired state at each `k`, mm.
     pub height_rms_mm: Vec<f64>,
+    /// Ground truth: the same at the shape scale (10 mm box means) at each `k`, mm.
+    #[serde(default)]
+    pub shape_rms_mm: Vec<f64>,
     /// The actions.
     pub actions: Vec<ActionRow>,
     /// Wall seconds of the loop (without the set-up).
@@ -138,6 +141,9 @@ impl RunReportData {
                 .unwrap_or_default(),
             height_rms_mm: truth
                 .map(|t| t.height_rms_mm_per_iteration.clone())
+                .unwrap_or_default(),
+            shape_rms_mm: truth
+                .map(|t| t.shape_rms_mm_per_iteration.clone())
                 .unwrap_or_default(),
             actions,
             wall_s: summary.wall_secs,

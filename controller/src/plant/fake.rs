@@ -9,13 +9,15 @@
 //!   it was at that instant (`tool_size_px`, colour H ~100/180, S 255, V ~190, like the real
 //!   tip); switches hide the tool, or stop the camera, from a given time on.
 //! - World: optionally the tool "bulldozes" sand: below `erase_below_m`, the pixels under its
-//!   footprint become floor. Backgrounds can also be scripted, one per [`Plant::settle`].
+//!   footprint become floor. Backgrounds can also be scripted, one per [`Simulation::settle`].
 //! - Every command received is logged ([`FakePlant::commands`]), including refused ones and
-//!   the zero of [`Plant::stop`]. Non-finite commands are refused and stop the tool.
+//!   the zero of [`Arm::stop`]. Non-finite commands are refused and stop the tool.
 
 use image::{Rgb, RgbImage};
 
-use crate::plant::{CameraFrame, Plant, PlantError, VelocityCommand};
+use crate::plant::{
+    Arm, Camera, CameraFrame, Clock, Plant, PlantError, PlantWallTimes, Simulation, VelocityCommand,
+};
 use crate::servo::Mounting;
 
 /// The tool tip's colour, RGB: H ~100 (OpenCV units), S 255, V 190, as the real tip.
@@ -37,9 +39,9 @@ pub struct FakePlantConfig {
     pub start_height_m: f64,
     /// Tool yaw at start, rad.
     pub start_yaw_rad: f64,
-    /// Where [`Plant::go_home`] puts the tool, px.
+    /// Where [`Arm::go_home`] puts the tool, px.
     pub home_px: [f64; 2],
-    /// Height [`Plant::go_home`] puts the tool at, m.
+    /// Height [`Arm::go_home`] puts the tool at, m.
     pub home_height_m: f64,
     /// Cap on the translational speed `|[v_x, v_y]|`, m/s (`None`: none).
     pub max_speed_m_per_s: Option<f64>,
@@ -62,13 +64,17 @@ pub struct FakePlantConfig {
     pub erase_size_px: [u32; 2],
     /// The floor colour painted by the erasing tool.
     pub floor_rgb: [u8; 3],
-    /// Time [`Plant::settle`] waits, s.
+    /// Time [`Simulation::settle`] waits, s.
     pub settle_s: f64,
-    /// If not empty: background `i` is shown after the `i`-th call of [`Plant::settle`]
+    /// If not empty: background `i` is shown after the `i`-th call of [`Simulation::settle`]
     /// (0-based; the last one stays), replacing `background` (a scripted world).
     pub settle_backgrounds: Vec<RgbImage>,
-    /// [`Plant::tool_height_m`] returns NaN from this time on (s): a faulty height sensor.
+    /// [`Arm::tool_height_m`] returns NaN from this time on (s): a faulty height sensor.
     pub nan_height_after_s: Option<f64>,
+    /// Whether the plant offers its [`Simulation`] (`true`, the default). `false` makes it
+    /// look like hardware: the loop then pauses on the clock before each observation instead
+    /// of settling, and `settle_backgrounds` are never shown.
+    pub simulated: bool,
 }
 
 impl FakePlantConfig {
@@ -96,6 +102,7 @@ impl FakePlantConfig {
             settle_s: 0.2,
             settle_backgrounds: Vec::new(),
             nan_height_after_s: None,
+            simulated: true,
         }
     }
 }
@@ -103,13 +110,13 @@ impl FakePlantConfig {
 /// Where a logged command came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandSource {
-    /// [`Plant::send_velocity`], accepted.
+    /// [`Arm::send_velocity`], accepted.
     Sent,
-    /// [`Plant::send_velocity`], refused (non-finite); the tool was stopped.
+    /// [`Arm::send_velocity`], refused (non-finite); the tool was stopped.
     Refused,
-    /// [`Plant::stop`] (logged as the zero command).
+    /// [`Arm::stop`] (logged as the zero command).
     Stop,
-    /// [`Plant::go_home`] (logged as the zero command).
+    /// [`Arm::go_home`] (logged as the zero command).
     Home,
 }
 
@@ -277,7 +284,7 @@ fn fill_centred(img: &mut RgbImage, centre_px: [f64; 2], size_px: [u32; 2], rgb:
     }
 }
 
-impl Plant for FakePlant {
+impl Camera for FakePlant {
     fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
         if let Some(f) = &self.frame_cache {
             return Ok(f.clone());
@@ -296,7 +303,9 @@ impl Plant for FakePlant {
         self.frame_cache = Some(frame.clone());
         Ok(frame)
     }
+}
 
+impl Arm for FakePlant {
     fn tool_height_m(&mut self) -> Result<f64, PlantError> {
         if self
             .config
@@ -339,12 +348,20 @@ impl Plant for FakePlant {
         self.height_m = self.config.home_height_m;
         Ok(())
     }
+}
+
+impl Clock for FakePlant {
+    fn now_s(&self) -> f64 {
+        self.now_s
+    }
 
     fn wait_control_period(&mut self) -> Result<(), PlantError> {
         self.step(self.config.control_period_s);
         Ok(())
     }
+}
 
+impl Simulation for FakePlant {
     fn settle(&mut self) -> Result<(), PlantError> {
         self.command = VelocityCommand::ZERO;
         if !self.config.settle_backgrounds.is_empty() {
@@ -360,7 +377,20 @@ impl Plant for FakePlant {
         Ok(())
     }
 
-    fn now_s(&self) -> f64 {
-        self.now_s
+    fn wall_times(&self) -> Option<PlantWallTimes> {
+        None
+    }
+}
+
+impl Plant for FakePlant {
+    fn simulation(&self) -> Option<&dyn Simulation> {
+        self.config.simulated.then_some(self as &dyn Simulation)
+    }
+    fn simulation_mut(&mut self) -> Option<&mut dyn Simulation> {
+        if self.config.simulated {
+            Some(self)
+        } else {
+            None
+        }
     }
 }

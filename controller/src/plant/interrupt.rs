@@ -9,7 +9,8 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::{CameraFrame, Plant, PlantError, PlantWallTimes, VelocityCommand};
+use super::wrap::{PlantHooks, Wrapped};
+use super::{Plant, PlantError};
 
 /// A request to stop, shared between whoever asks (a signal handler) and the run. Holds the
 /// reason as a number: 0 is "no request"; the CLI stores the signal number.
@@ -43,97 +44,58 @@ impl StopRequest {
     }
 }
 
-/// A plant that stops as soon as its [`StopRequest`] is set.
+/// The hooks of [`Interruptible`]: a stop request turns into an immediate stop.
 #[derive(Debug)]
-pub struct Interruptible<P> {
-    plant: P,
+pub struct StopOnRequest {
     stop: StopRequest,
     stopped: bool,
 }
 
-impl<P: Plant> Interruptible<P> {
-    /// Wraps `plant`.
-    pub fn new(plant: P, stop: StopRequest) -> Self {
-        Interruptible {
-            plant,
+impl StopOnRequest {
+    /// Stops when `stop` is requested.
+    pub fn new(stop: StopRequest) -> Self {
+        Self {
             stop,
             stopped: false,
         }
     }
+}
 
-    /// The wrapped plant.
-    pub fn inner(&self) -> &P {
-        &self.plant
-    }
-
-    /// Unwraps the plant.
-    pub fn into_inner(self) -> P {
-        self.plant
-    }
-
+impl<P: Plant> PlantHooks<P> for StopOnRequest {
     /// `Err(Interrupted)` once a stop is requested, after stopping the arm (once).
-    fn check(&mut self) -> Result<(), PlantError> {
+    fn before_call(&mut self, plant: &mut P) -> Result<(), PlantError> {
         let Some(reason) = self.stop.requested() else {
             return Ok(());
         };
         if !self.stopped {
             // The zero command first; a failing stop is reported, not hidden, and retried on
             // the next call.
-            self.plant.stop()?;
+            plant.stop()?;
             self.stopped = true;
         }
         Err(PlantError::Interrupted { reason })
     }
 }
 
-impl<P: Plant> Plant for Interruptible<P> {
-    fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
-        self.check()?;
-        self.plant.latest_frame()
-    }
-    fn tool_height_m(&mut self) -> Result<f64, PlantError> {
-        self.plant.tool_height_m()
-    }
-    fn tool_yaw_rad(&mut self) -> Result<f64, PlantError> {
-        self.plant.tool_yaw_rad()
-    }
-    fn send_velocity(&mut self, command: VelocityCommand) -> Result<(), PlantError> {
-        self.check()?;
-        self.plant.send_velocity(command)
-    }
-    fn stop(&mut self) -> Result<(), PlantError> {
-        self.plant.stop()
-    }
-    fn go_home(&mut self) -> Result<(), PlantError> {
-        self.check()?;
-        self.plant.go_home()
-    }
-    fn wait_control_period(&mut self) -> Result<(), PlantError> {
-        self.check()?;
-        self.plant.wait_control_period()
-    }
-    fn settle(&mut self) -> Result<(), PlantError> {
-        self.check()?;
-        self.plant.settle()
-    }
-    fn now_s(&self) -> f64 {
-        self.plant.now_s()
-    }
-    fn wall_times(&self) -> Option<PlantWallTimes> {
-        self.plant.wall_times()
-    }
+/// A plant that stops as soon as its [`StopRequest`] is set.
+pub type Interruptible<P> = Wrapped<P, StopOnRequest>;
+
+/// Wraps `plant` so that it stops once `stop` is requested.
+pub fn interruptible<P: Plant>(plant: P, stop: StopRequest) -> Interruptible<P> {
+    Wrapped::new(plant, StopOnRequest::new(stop))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::plant::fake::{FakePlant, FakePlantConfig};
+    use crate::plant::{Arm, Clock, VelocityCommand};
 
     #[test]
     fn a_request_stops_the_arm_then_refuses_motion() {
         let stop = StopRequest::new();
         let config = FakePlantConfig::new(image::RgbImage::new(64, 48), [32.0, 24.0]);
-        let mut p = Interruptible::new(FakePlant::new(config), stop.clone());
+        let mut p = interruptible(FakePlant::new(config), stop.clone());
         let v = VelocityCommand {
             vx_m_per_s: 0.01,
             ..VelocityCommand::ZERO

@@ -1,12 +1,21 @@
 //! The plant boundary: everything the controller may know of the robot and its camera.
 //!
-//! One trait, [`Plant`], with one implementation per world: `fake::FakePlant` (always
-//! compiled, for unit tests), `sim::SimPlant` (feature `sim`, default: the simulator and its
-//! renderer) and, in a later issue, a Kinova Mico plant behind the `kinova` feature. The
-//! controller sees images, the tool height and yaw as the arm reports them, and a clock —
-//! exactly what it has on the real arm — and sends Cartesian velocity commands.
+//! Three capabilities, as the hardware has them: the [`Camera`] (latest frame), the [`Arm`]
+//! (velocity command, stop, home, tool height and yaw) and the [`Clock`]. What only a
+//! simulator can do (let the sand settle, report its wall time) is the separate
+//! [`Simulation`], which a hardware plant does not implement. [`Plant`] is what the shaping
+//! loop takes: the three capabilities and, when there is one, the simulation behind them.
+//! Implementations: `fake::FakePlant` (always compiled, for unit tests), `sim::SimPlant`
+//! (feature `sim`, default: the simulator and its renderer) and, in a later issue, a Kinova
+//! Mico plant behind the `kinova` feature. The controller sees images, the tool height and
+//! yaw as the arm reports them, and a clock — exactly what it has on the real arm — and sends
+//! Cartesian velocity commands.
 //!
-//! Time: the controller calls [`Plant::wait_control_period`] between commands (10 ms, the
+//! A wrapper that adds behaviour to a plant (stop on request, collect frames, record ground
+//! truth) implements [`wrap::PlantHooks`] and is a [`wrap::Wrapped`]: the forwarding is
+//! written once, there.
+//!
+//! Time: the controller calls [`Clock::wait_control_period`] between commands (10 ms, the
 //! Kinova driver's 100 Hz). On the arm that is real time; in the simulator it steps physics,
 //! and a new camera frame appears every ~33 ms of simulated time, so experiments run as fast as
 //! the CPU allows and are deterministic.
@@ -19,6 +28,7 @@ pub mod fake;
 pub mod interrupt;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod wrap;
 
 /// One camera image with its capture time.
 #[derive(Debug, Clone)]
@@ -102,6 +112,12 @@ pub enum PlantError {
         /// The request's reason (the CLI stores the signal number).
         reason: usize,
     },
+    /// A simulator-only call on a plant that is not simulated.
+    #[error("`{what}` needs a simulated plant; this one is hardware")]
+    NotSimulated {
+        /// The call.
+        what: &'static str,
+    },
     /// The plant was asked for a feature this build does not have.
     #[error("built without `{feature}`: rebuild with --features {feature}")]
     NotBuilt {
@@ -124,10 +140,15 @@ pub struct PlantWallTimes {
     pub sand_frames: u64,
 }
 
-/// The robot and its camera, as the controller sees them.
-pub trait Plant {
+/// The camera above the sandbox: the latest frame, as on the RealSense topic.
+pub trait Camera {
     /// The latest camera frame (a new one arrives at the camera rate, 30 Hz).
     fn latest_frame(&mut self) -> Result<CameraFrame, PlantError>;
+}
+
+/// The arm: what the Kinova driver takes (Cartesian velocity, stop, home) and what it reports
+/// (the tool's height and yaw).
+pub trait Arm {
     /// Height of the tool centre point above the sandbox floor, metres, as the arm reports it.
     fn tool_height_m(&mut self) -> Result<f64, PlantError>;
     /// Yaw of the tool about the base `z`, radians, as the arm reports it.
@@ -140,16 +161,68 @@ pub trait Plant {
     /// Moves the arm to its stored home pose (start-up and recovery; the shaping loop reaches
     /// the home pixel `H` by visual servoing instead).
     fn go_home(&mut self) -> Result<(), PlantError>;
-    /// Waits one control period (10 ms): real time on the arm, simulated time in the simulator.
-    fn wait_control_period(&mut self) -> Result<(), PlantError>;
-    /// Lets the material come to rest before an observation (simulator: until no grain moves;
-    /// arm: a fixed pause), with the tool still.
-    fn settle(&mut self) -> Result<(), PlantError>;
+}
+
+/// The plant's clock.
+pub trait Clock {
     /// The plant's clock, seconds.
     fn now_s(&self) -> f64;
-    /// Wall time spent simulating, when the plant is a simulation (`None` on hardware). The
+    /// Waits one control period (10 ms): real time on the arm, simulated time in the simulator.
+    fn wait_control_period(&mut self) -> Result<(), PlantError>;
+}
+
+/// What only a simulated world can do: it is not part of the hardware interface, and a real
+/// arm has no implementation of it.
+pub trait Simulation {
+    /// Lets the material come to rest before an observation (until no grain moves), with the
+    /// tool still. On the arm the loop waits [`crate::params::ServoParams::hardware_settle_s`]
+    /// of its clock instead.
+    fn settle(&mut self) -> Result<(), PlantError>;
+    /// Wall time spent simulating (`None` when the simulation does not keep it). The
     /// controller only records it; it never decides anything from it.
-    fn wall_times(&self) -> Option<PlantWallTimes> {
+    fn wall_times(&self) -> Option<PlantWallTimes>;
+}
+
+/// The robot and its camera, as the shaping loop takes them: a [`Camera`], an [`Arm`] and a
+/// [`Clock`], and the [`Simulation`] behind them when there is one. A hardware plant
+/// implements the three capabilities and keeps both defaults (`impl Plant for MyArm {}`).
+pub trait Plant: Camera + Arm + Clock {
+    /// The simulation behind the plant, if it is simulated.
+    fn simulation(&self) -> Option<&dyn Simulation> {
         None
     }
+    /// The simulation behind the plant, mutably, if it is simulated.
+    fn simulation_mut(&mut self) -> Option<&mut dyn Simulation> {
+        None
+    }
+}
+
+/// Most control periods [`settle_or_pause`] waits for its pause to pass on the plant's clock
+/// before it calls the clock stuck (10,000 periods: 100 s at the Kinova's 10 ms).
+const MAX_PAUSE_PERIODS: u32 = 10_000;
+
+/// Lets the world come to rest before an observation, with the arm stopped: a simulated
+/// plant settles ([`Simulation::settle`]); any other waits `pause_s` of its clock.
+pub fn settle_or_pause<P: Plant + ?Sized>(plant: &mut P, pause_s: f64) -> Result<(), PlantError> {
+    plant.stop()?;
+    if let Some(sim) = plant.simulation_mut() {
+        return sim.settle();
+    }
+    let start_s = plant.now_s();
+    for _ in 0..MAX_PAUSE_PERIODS {
+        if plant.now_s() - start_s >= pause_s {
+            return Ok(());
+        }
+        plant.wait_control_period()?;
+    }
+    Err(PlantError::Hardware(format!(
+        "the clock did not pass a {pause_s} s pause in {MAX_PAUSE_PERIODS} control periods \
+         (from {start_s} s to {} s)",
+        plant.now_s()
+    )))
+}
+
+/// The plant's wall times when it is a simulation that keeps them.
+pub fn wall_times<P: Plant + ?Sized>(plant: &P) -> Option<PlantWallTimes> {
+    plant.simulation().and_then(|s| s.wall_times())
 }

@@ -1,12 +1,14 @@
 //! `SimPlant`: the simulator and its camera behind the [`Plant`] trait (feature `sim`).
 //!
-//! Time is simulated: [`Plant::wait_control_period`] advances the clock by 10 ms and steps
+//! Time is simulated: [`Clock::wait_control_period`] advances the clock by 10 ms and steps
 //! physics up to it with the last command held (zero-order hold); a new camera frame is
 //! rendered when the controller asks for one and at least a camera period (1/30 s) has passed
 //! since the last, so the renderer runs only as often as a real RealSense would deliver frames
 //! and only while someone looks. Everything is deterministic for a given scene and seed.
 
-use super::{CameraFrame, Plant, PlantError, PlantWallTimes, VelocityCommand};
+use super::{
+    Arm, Camera, CameraFrame, Clock, Plant, PlantError, PlantWallTimes, Simulation, VelocityCommand,
+};
 use sandservo_sim::scenario::Scenario;
 use sandservo_sim::world::home_position_m;
 use sandservo_sim::{SandWorld, SimError, ToolCommand, render::Renderer};
@@ -166,7 +168,7 @@ impl SimPlant {
     }
 }
 
-impl Plant for SimPlant {
+impl Camera for SimPlant {
     fn latest_frame(&mut self) -> Result<CameraFrame, PlantError> {
         let due = match &self.frame {
             None => true,
@@ -180,7 +182,9 @@ impl Plant for SimPlant {
             .clone()
             .ok_or_else(|| PlantError::Sim("no frame rendered".into()))
     }
+}
 
+impl Arm for SimPlant {
     fn tool_height_m(&mut self) -> Result<f64, PlantError> {
         Ok(self.world.tool_pose().position_m[2])
     }
@@ -214,6 +218,12 @@ impl Plant for SimPlant {
         self.frame = None;
         Ok(())
     }
+}
+
+impl Clock for SimPlant {
+    fn now_s(&self) -> f64 {
+        self.clock_s
+    }
 
     fn wait_control_period(&mut self) -> Result<(), PlantError> {
         self.clock_s += self.config.control_period_s;
@@ -221,7 +231,9 @@ impl Plant for SimPlant {
         self.advance_to(t);
         Ok(())
     }
+}
 
+impl Simulation for SimPlant {
     fn settle(&mut self) -> Result<(), PlantError> {
         self.world.stop_tool();
         let t = Instant::now();
@@ -235,11 +247,16 @@ impl Plant for SimPlant {
         Ok(())
     }
 
-    fn now_s(&self) -> f64 {
-        self.clock_s
-    }
-
     fn wall_times(&self) -> Option<PlantWallTimes> {
         Some(self.times)
+    }
+}
+
+impl Plant for SimPlant {
+    fn simulation(&self) -> Option<&dyn Simulation> {
+        Some(self)
+    }
+    fn simulation_mut(&mut self) -> Option<&mut dyn Simulation> {
+        Some(self)
     }
 }

@@ -8,12 +8,12 @@
 //! Safety: while the tool is not detected the arm is held still, and after
 //! `tool_lost_timeout_s` the action fails; a camera silent for `camera_timeout_s` fails it; a
 //! leg past `leg_timeout_s` fails it; a command that is not finite is never sent. Every
-//! failure sends [`Plant::stop`] before returning the [`ServoError`].
+//! failure sends [`Arm::stop`](crate::plant::Arm::stop) before returning the [`ServoError`].
 
 use serde::{Deserialize, Serialize};
 
 use crate::params::ServoParams;
-use crate::plant::{CameraFrame, Plant, PlantError, VelocityCommand};
+use crate::plant::{CameraFrame, Plant, PlantError, VelocityCommand, wall_times};
 use crate::policy::distance_px;
 use crate::servo::law;
 use crate::servo::plan::{Leg, LegName, Plan, YawTarget};
@@ -239,10 +239,10 @@ impl Executor {
         };
         for leg in &plan.legs {
             let wall0 = std::time::Instant::now();
-            let plant0 = plant.wall_times();
+            let plant0 = wall_times(plant);
             let mut leg_report = self.run_leg(plant, leg, &mut tracker)?;
             leg_report.wall_s = wall0.elapsed().as_secs_f64();
-            if let (Some(a), Some(b)) = (plant0, plant.wall_times()) {
+            if let (Some(a), Some(b)) = (plant0, wall_times(plant)) {
                 leg_report.physics_s = Some((b.physics.saturating_sub(a.physics)).as_secs_f64());
                 leg_report.render_s = Some((b.render.saturating_sub(a.render)).as_secs_f64());
             }

@@ -9,7 +9,8 @@
 //!     .run(&mut plant, &desired_image, &mut recorder)? -> RunSummary
 //! ```
 //!
-//! Iteration `k` (1-based): stop the arm, [`Plant::settle`], wait for a frame captured after
+//! Iteration `k` (1-based): stop the arm and let the sand come to rest ([`settle_or_pause`]:
+//! the simulation settles, the arm pauses), wait for a frame captured after
 //! settling (`I_k`), `e_k = 1 - NMI(I_k, I*)`; the [`TerminationMonitor`] may stop the run
 //! here (before acting at `k`); otherwise the selector picks push (with a strategy) or tap,
 //! the policy computes the action (clipped into the workspace), the executor runs its plan.
@@ -33,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ControllerError, Result};
 use crate::params::Params;
 use crate::plant::interrupt::StopRequest;
-use crate::plant::{CameraFrame, Plant, PlantWallTimes};
+use crate::plant::{CameraFrame, Plant, PlantWallTimes, settle_or_pause, wall_times};
 use crate::policy::{
     ActionSelector, AutoSelector, Choice, InteractiveSelector, Operator, Orientation, PushModel,
     PushOutcome, PushPolicy, ScheduleSelector, SelectionContext, TapMemory, TapOutcome,
@@ -378,7 +379,7 @@ impl Shaper {
                     Err(Fail::Record(e)) => return Err(e),
                     _ => {
                         if let Err(Fail::Record(e)) =
-                            state.close_iteration(now_s, plant.wall_times(), Some(reason.clone()))
+                            state.close_iteration(now_s, wall_times(plant), Some(reason.clone()))
                         {
                             return Err(e);
                         }
@@ -453,8 +454,7 @@ impl Shaper {
     fn observe<P: Plant + ?Sized>(&self, plant: &mut P) -> Result<CameraFrame, ServoError> {
         let leg = LegName::Observe;
         let plant_err = |source| ServoError::Plant { leg, source };
-        plant.stop().map_err(plant_err)?;
-        plant.settle().map_err(plant_err)?;
+        settle_or_pause(plant, self.params.servo.hardware_settle_s).map_err(plant_err)?;
         let settled_s = plant.now_s();
         let timeout_s = self.params.servo.camera_timeout_s;
         let mut ticks = 0u64;
@@ -488,7 +488,7 @@ impl Shaper {
     ) -> Result<Option<Termination>, Fail> {
         let k = state.k;
         let sim_start_s = plant.now_s();
-        state.plant_wall0 = plant.wall_times();
+        state.plant_wall0 = wall_times(plant);
         let t = Instant::now();
         let frame = self.observe(plant)?;
         let t_vision = Instant::now();
@@ -542,7 +542,7 @@ impl Shaper {
                     f.previous_error.unwrap_or(f64::NAN)
                 ),
             };
-            state.close_iteration(now_s, plant.wall_times(), None)?;
+            state.close_iteration(now_s, wall_times(plant), None)?;
             return Ok(Some(Termination {
                 rule: f.rule,
                 k,
@@ -567,7 +567,7 @@ impl Shaper {
                 if let Some((rec, _)) = state.current.as_mut() {
                     rec.selected = Some(selected);
                 }
-                state.close_iteration(now_s, plant.wall_times(), Some("operator stop".into()))?;
+                state.close_iteration(now_s, wall_times(plant), Some("operator stop".into()))?;
                 return Ok(Some(Termination {
                     rule: StopRule::Operator,
                     k,
@@ -583,7 +583,7 @@ impl Shaper {
             )? {
                 TapOutcome::Tap { action, target } => (action, None, None, Some(target)),
                 TapOutcome::Nothing { reason } => {
-                    return self.nothing(state, plant.wall_times(), now_s, selected, reason);
+                    return self.nothing(state, wall_times(plant), now_s, selected, reason);
                 }
             },
             Choice::Push(strategy) => {
@@ -602,7 +602,7 @@ impl Shaper {
                         (choice.action, Some(strategy), Some(record), None)
                     }
                     PushOutcome::Nothing { reason } => {
-                        return self.nothing(state, plant.wall_times(), now_s, selected, reason);
+                        return self.nothing(state, wall_times(plant), now_s, selected, reason);
                     }
                 }
             }
@@ -676,7 +676,7 @@ impl Shaper {
         if let Some((rec, _)) = state.current.as_mut() {
             rec.execution = Some(report);
         }
-        state.close_iteration(end_s, plant.wall_times(), None)?;
+        state.close_iteration(end_s, wall_times(plant), None)?;
         Ok(None)
     }
 
