@@ -126,7 +126,7 @@ mod tests {
     #[test]
     fn each_new_frame_is_kept_once_and_a_stop_ends_the_action() {
         let dir = std::env::temp_dir().join(format!("sandservo_collect_{}", std::process::id()));
-        let mut config = FakePlantConfig::new(image::RgbImage::new(64, 48), [32.0, 24.0]);
+        let mut config = FakePlantConfig::new(RgbImage::new(64, 48), [32.0, 24.0]);
         config.start_height_m = 0.005;
         let target = CollectTarget {
             vision: Vision::new(Params::default(), Workspace::whole_image()).expect("vision"),
