@@ -9,9 +9,10 @@ set -euo pipefail
 # opencv-rust generates its bindings with libclang against the system OpenCV 4.6;
 # wgpu renders off-screen through Vulkan, on Mesa's lavapipe when there is no GPU.
 # plotters draws the reports' text with system fonts (fontconfig, FreeType, DejaVu); the
-# report test opens the pages in headless Chromium.
+# report test opens the pages in headless Chromium. The arm build's tests run the controller
+# over a real ROS1 master (Debian's rosmaster) against the simulator behind the driver's topics.
 SANDSERVO_DEBIAN_PACKAGES=(libopencv-dev clang libclang-dev mesa-vulkan-drivers libvulkan1 pkg-config
-  libfontconfig1-dev libfreetype-dev fonts-dejavu-core chromium)
+  libfontconfig1-dev libfreetype-dev fonts-dejavu-core chromium python3-rosmaster)
 
 missing=()
 for pkg in "${SANDSERVO_DEBIAN_PACKAGES[@]}"; do

@@ -155,6 +155,40 @@ impl Experiment {
 }
 
 impl Checked {
+    /// The experiment.
+    pub fn experiment(&self) -> &Experiment {
+        &self.experiment
+    }
+
+    /// Runs the loop on the real arm of `arm` toward `desired` into the output folder:
+    /// `summary.json`, `events.jsonl`, the images and the report (no ground truth: there is
+    /// none on the arm). The arm is stopped when the run ends, however it ends.
+    #[cfg(feature = "kinova")]
+    pub fn run_on_arm(
+        mut self,
+        arm: sandservo_controller::plant::arm_config::ArmConfig,
+        desired: &image::RgbImage,
+        stop: &StopRequest,
+        on_iteration: &mut dyn FnMut(&IterationRecord),
+    ) -> Result<RunSummary> {
+        use sandservo_controller::plant::kinova::KinovaPlant;
+        let out = self.experiment.out.clone();
+        let plant = KinovaPlant::connect(arm).context("connecting to the arm")?;
+        let mut plant = interruptible(plant, stop.clone());
+        let mut recorder = Observed {
+            inner: FolderRecorder::create(&out)
+                .with_context(|| format!("output folder {}", out.display()))?,
+            on_iteration,
+        };
+        let summary = self
+            .shaper
+            .run(&mut plant, desired, &mut recorder)
+            .context("shaping run on the arm")?;
+        report::write_run_report(&out, &summary, None)
+            .with_context(|| format!("writing the report in {}", out.display()))?;
+        Ok(summary)
+    }
+
     /// The run's configuration (strategy, termination, ...).
     pub fn config(&self) -> &RunConfig {
         self.shaper.config()

@@ -25,5 +25,7 @@ pub mod models;
 pub mod policy_bench;
 pub mod realism;
 pub mod report;
+#[cfg(feature = "kinova")]
+pub mod sim_driver;
 pub mod suite;
 pub mod truth;

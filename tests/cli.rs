@@ -260,3 +260,40 @@ fn a_missing_model_is_refused_before_any_sand_is_built() {
     );
     assert!(!out_dir.exists(), "an output folder was left behind");
 }
+
+#[test]
+fn an_arm_file_is_checked_first_and_refused_without_the_feature() {
+    let out_dir = std::env::temp_dir().join(format!("sandservo-arm-{}", std::process::id()));
+    let arm = concat!(env!("CARGO_MANIFEST_DIR"), "/config/arm/m1n6s200.toml");
+    let out = sandservo(&[
+        "run",
+        "push_small",
+        "--arm",
+        arm,
+        "--out",
+        out_dir.to_str().expect("utf-8"),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("built without `kinova`") && stderr.contains("m1n6s200.toml"),
+        "{stderr}"
+    );
+    assert!(!out_dir.exists(), "an output folder was left behind");
+    // A bad file names its field.
+    let bad = std::env::temp_dir().join(format!("sandservo-arm-{}.toml", std::process::id()));
+    let text = std::fs::read_to_string(arm).expect("the shipped arm file");
+    std::fs::write(
+        &bad,
+        text.replace(
+            "tool_footprint_px = [30, 40]",
+            "tool_footprint_px = [0, 40]",
+        ),
+    )
+    .expect("writes");
+    let out = sandservo(&["run", "push_small", "--arm", bad.to_str().expect("utf-8")]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("tool_footprint_px"), "{stderr}");
+    let _ = std::fs::remove_file(bad);
+}

@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use sandservo::controller::plant::arm_config::ArmConfig;
 use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::policy::Orientation;
 use sandservo::controller::set_opencv_threads;
@@ -86,6 +87,15 @@ pub struct Args {
     /// extraction, on the frames taken while the tool is low) to this dataset folder.
     #[arg(long, value_name = "DATASET")]
     pub collect: Option<PathBuf>,
+    /// Run on the real arm described by this arm file (`config/arm/m1n6s200.toml`: plant, ROS
+    /// names, calibration, safety limits) instead of the simulator. Checked before anything
+    /// else; a build without the arm's cargo feature refuses it.
+    #[arg(long, value_name = "ARM.toml")]
+    pub arm: Option<PathBuf>,
+    /// With `--arm`: the desired image `I*` (PNG, the camera's size), when the scene's target
+    /// is scripted (a script needs the simulator).
+    #[arg(long, value_name = "PNG")]
+    pub desired: Option<PathBuf>,
     /// Output folder (default `runs/SCENE-sSEED`, the scene name sanitised). A folder that
     /// already holds files is refused unless `--overwrite` or `--resume`.
     #[arg(long)]
@@ -140,6 +150,18 @@ fn install_signal_handlers(stop: &StopRequest) -> Result<Arc<AtomicBool>> {
 /// Runs the experiment.
 pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
+    let arm = match &args.arm {
+        Some(path) => {
+            let arm = ArmConfig::from_path(path)?;
+            arm.require_build()
+                .with_context(|| format!("--arm {}", path.display()))?;
+            Some(arm)
+        }
+        None => None,
+    };
+    if args.desired.is_some() && arm.is_none() {
+        bail!("--desired is for --arm runs: in the simulator the scene makes I*");
+    }
     let mut scene = Scene::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
     if let Some(seed) = args.seed {
         scene.seed = seed;
@@ -154,7 +176,10 @@ pub fn run(args: &Args) -> Result<()> {
     scene
         .validate(std::path::Path::new(&format!("--flags for {}", args.scene)))
         .context("run flags")?;
-    let params = super::read_params(args.params.as_deref())?;
+    let mut params = super::read_params(args.params.as_deref())?;
+    if let Some(arm) = &arm {
+        arm.calibrate(&mut scene, &mut params);
+    }
     // One experiment per core: OpenCV on the calling thread.
     set_opencv_threads(1)?;
     let options = RunOptions {
@@ -205,6 +230,10 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
     let _guard = EmptyFolderGuard(out.clone());
+    if let Some(arm) = arm {
+        immediate_exit.store(false, Ordering::SeqCst);
+        return run_on_arm(checked, arm, args, &stop, &out);
+    }
 
     eprintln!("building scene `{scene_name}` (settling the sand, making I*) ...");
     let built = checked.build(&stop)?;
@@ -303,6 +332,67 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("run aborted: {}", summary.termination.detail);
     }
     Ok(())
+}
+
+/// The run on the real arm: the desired image from `--desired` (or the scene's image
+/// target), then the loop, then its summary.
+#[cfg(feature = "kinova")]
+fn run_on_arm(
+    checked: sandservo::experiment::Checked,
+    arm: ArmConfig,
+    args: &Args,
+    stop: &StopRequest,
+    out: &std::path::Path,
+) -> Result<()> {
+    let path = match (&args.desired, &checked.experiment().scene.target) {
+        (Some(p), _) => p.clone(),
+        (None, sandservo::scenes::Target::Image { path }) => path.clone(),
+        (None, _) => bail!(
+            "--arm needs the desired image I*: --desired PNG, or a scene whose target is an \
+             image (a scripted target needs the simulator)"
+        ),
+    };
+    let desired = image::open(&path)
+        .with_context(|| format!("desired image {}", path.display()))?
+        .to_rgb8();
+    eprintln!(
+        "running on {} ({}, master {}) ...",
+        arm.robot_name,
+        if arm.dry_run { "dry run" } else { "live" },
+        arm.ros.master_uri
+    );
+    let summary = checked.run_on_arm(arm, &desired, stop, &mut |record| {
+        eprintln!("e_{} = {:.3}", record.k, record.error);
+    })?;
+    let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
+    println!("e_k: {}", errors.join(" "));
+    println!(
+        "termination: {:?} at k = {} ({})",
+        summary.termination.rule, summary.termination.k, summary.termination.detail
+    );
+    println!("output: {}", out.display());
+    match summary.termination.rule {
+        StopRule::Aborted => bail!("run aborted: {}", summary.termination.detail),
+        StopRule::Interrupted => {
+            let signal = stop.requested().unwrap_or(0);
+            eprintln!("interrupted (signal {signal}): arm stopped");
+            std::process::exit(interrupted_status(signal));
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Without the `kinova` feature [`ArmConfig::require_build`] has refused every arm file.
+#[cfg(not(feature = "kinova"))]
+#[allow(clippy::needless_pass_by_value)] // the signature of the `kinova` build's
+fn run_on_arm(
+    _checked: sandservo::experiment::Checked,
+    arm: ArmConfig,
+    _args: &Args,
+    _stop: &StopRequest,
+    _out: &std::path::Path,
+) -> Result<()> {
+    Ok(arm.require_build()?)
 }
 
 #[cfg(test)]

@@ -24,8 +24,12 @@ use image::RgbImage;
 use std::sync::Arc;
 use std::time::Duration;
 
+pub mod arm_config;
 pub mod fake;
 pub mod interrupt;
+#[cfg(feature = "kinova")]
+pub mod kinova;
+pub mod safety;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod wrap;
@@ -112,6 +116,9 @@ pub enum PlantError {
         /// The request's reason (the CLI stores the signal number).
         reason: usize,
     },
+    /// The safety gate stopped the arm ([`safety::SafetyGate`]).
+    #[error("safety stop: {0}; arm stopped")]
+    Safety(#[from] safety::SafetyStop),
     /// A simulator-only call on a plant that is not simulated.
     #[error("`{what}` needs a simulated plant; this one is hardware")]
     NotSimulated {

@@ -1,0 +1,6 @@
+float32 twist_linear_x
+float32 twist_linear_y
+float32 twist_linear_z
+float32 twist_angular_x
+float32 twist_angular_y
+float32 twist_angular_z
