@@ -175,11 +175,7 @@ impl Checked {
         let out = self.experiment.out.clone();
         let plant = KinovaPlant::connect(arm).context("connecting to the arm")?;
         let mut plant = interruptible(plant, stop.clone());
-        let mut recorder = Observed {
-            inner: FolderRecorder::create(&out)
-                .with_context(|| format!("output folder {}", out.display()))?,
-            on_iteration,
-        };
+        let mut recorder = Observed::create(&out, on_iteration)?;
         let summary = self
             .shaper
             .run(&mut plant, desired, &mut recorder)
@@ -254,6 +250,19 @@ struct Observed<'a> {
     on_iteration: &'a mut dyn FnMut(&IterationRecord),
 }
 
+impl<'a> Observed<'a> {
+    fn create(
+        out: &std::path::Path,
+        on_iteration: &'a mut dyn FnMut(&IterationRecord),
+    ) -> Result<Self> {
+        Ok(Self {
+            inner: FolderRecorder::create(out)
+                .with_context(|| format!("output folder {}", out.display()))?,
+            on_iteration,
+        })
+    }
+}
+
 impl Recorder for Observed<'_> {
     fn start(
         &mut self,
@@ -299,11 +308,7 @@ impl Built {
     /// for a run that was interrupted or aborted (see `summary.termination`).
     pub fn run(mut self, on_iteration: &mut dyn FnMut(&IterationRecord)) -> Result<Outcome> {
         let out = self.experiment.out.clone();
-        let mut recorder = Observed {
-            inner: FolderRecorder::create(&out)
-                .with_context(|| format!("output folder {}", out.display()))?,
-            on_iteration,
-        };
+        let mut recorder = Observed::create(&out, on_iteration)?;
         let summary = self
             .shaper
             .run(&mut self.plant, &self.desired, &mut recorder)

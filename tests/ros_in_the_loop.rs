@@ -353,3 +353,50 @@ fn a_dry_run_publishes_nothing() {
         bag.messages.len()
     );
 }
+
+/// `sandservo-arm`, the controller package's binary built without the simulator, beside
+/// `sandservo` (CI builds it first: `cargo build -p sandservo-controller
+/// --no-default-features --features kinova --bins`).
+fn arm_binary(test: &str) -> Option<PathBuf> {
+    let bin = Path::new(env!("CARGO_BIN_EXE_sandservo")).with_file_name("sandservo-arm");
+    if bin.is_file() {
+        return Some(bin);
+    }
+    assert!(
+        std::env::var("SANDSERVO_REQUIRE_ROS").as_deref() != Ok("1"),
+        "{test}: {} not built",
+        bin.display()
+    );
+    eprintln!("{test}: skipped: {} not built", bin.display());
+    None
+}
+
+#[test]
+fn the_simulator_free_arm_binary_runs_the_same_loop() {
+    let test = "the_simulator_free_arm_binary_runs_the_same_loop";
+    let (Some(rosmaster), Some(bin)) = (rosmaster_or_skip(test), arm_binary(test)) else {
+        return;
+    };
+    let dir = temp_dir("armbin");
+    let (_master, uri) = start_master(&rosmaster, &dir);
+    let arm = arm_file(&dir, &uri);
+    let driver = start_driver(&dir, &arm, &[]);
+    let out = dir.join("run");
+    let run = Command::new(bin)
+        .arg("push_small")
+        .arg("--arm")
+        .arg(&arm)
+        .arg("--desired")
+        .arg(dir.join("desired.png"))
+        .args(["--max-iters", "1", "--termination", "budget", "--out"])
+        .arg(&out)
+        .output()
+        .expect("sandservo-arm runs");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("e_k: "), "{stdout}");
+    let bag = read_bag(&dir, driver);
+    assert!(bag.messages.iter().any(|m| m.command != [0.0; 4]));
+    assert!(out.join("summary.json").is_file() && out.join("iter_002.png").is_file());
+}

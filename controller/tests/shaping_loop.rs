@@ -22,7 +22,7 @@ use sandservo_controller::shaping::{
 use sandservo_controller::vision::Workspace;
 use sandservo_scenes::{ActionKind, PushStrategy, TerminationRule};
 
-fn push_run(seed: u64, iterations: u32) -> (RunSummary, FakePlant) {
+fn push_run_on(plant: &mut FakePlant, seed: u64, iterations: u32) -> RunSummary {
     let mut shaper = Shaper::new(
         config(
             PushStrategy::Max,
@@ -35,10 +35,14 @@ fn push_run(seed: u64, iterations: u32) -> (RunSummary, FakePlant) {
         Workspace::whole_image(),
     )
     .expect("shaper");
+    shaper
+        .run(plant, &desired_bay(50, 180, 300), &mut NullRecorder)
+        .expect("run")
+}
+
+fn push_run(seed: u64, iterations: u32) -> (RunSummary, FakePlant) {
     let mut plant = bulldozer(sand_left(SAND_EDGE_U));
-    let summary = shaper
-        .run(&mut plant, &desired_bay(50, 180, 300), &mut NullRecorder)
-        .expect("run");
+    let summary = push_run_on(&mut plant, seed, iterations);
     (summary, plant)
 }
 
@@ -123,25 +127,10 @@ fn a_plant_without_simulation_pauses_on_its_clock_before_each_observation() {
     // as hardware (the loop waits `servo.hardware_settle_s` = 0.5 s of the clock instead):
     // the same world, so the same actions and errors, and 0.3 s more per observation.
     let run = |simulated: bool| {
-        let mut shaper = Shaper::new(
-            config(
-                PushStrategy::Max,
-                vec![ActionKind::Push],
-                TerminationRule::Budget,
-                2,
-                3,
-            ),
-            params(),
-            Workspace::whole_image(),
-        )
-        .expect("shaper");
         let mut c = FakePlantConfig::new(sand_left(SAND_EDGE_U), HOME_PX);
         c.erase_below_m = Some(0.01);
         c.simulated = simulated;
-        let mut plant = FakePlant::new(c);
-        shaper
-            .run(&mut plant, &desired_bay(50, 180, 300), &mut NullRecorder)
-            .expect("run")
+        push_run_on(&mut FakePlant::new(c), 3, 2)
     };
     let sim = run(true);
     let hw = run(false);
