@@ -88,11 +88,11 @@ fn start_master(rosmaster: &Path, dir: &Path) -> (Killed, String) {
 
 /// The arm file for the simulated bench: push_small's robot and camera yaw, a box around the
 /// whole sandbox.
-fn arm_file(dir: &Path, master: &str) -> PathBuf {
+fn arm_file(dir: &Path, master: &str, prefix: &str) -> PathBuf {
     let scene = Scene::builtin("push_small").expect("push_small");
     let robot = toml::to_string(&scene.robot).expect("robot as TOML");
     let text = format!(
-        "plant = \"kinova\"\nrobot_name = \"m1n6s200\"\ncamera_yaw_rad = {}\n\n[ros]\n\
+        "{prefix}plant = \"kinova\"\nrobot_name = \"m1n6s200\"\ncamera_yaw_rad = {}\n\n[ros]\n\
          master_uri = \"{master}\"\n\n[robot]\n{robot}\n[safety]\n\
          box_min_m = [-2.0, -2.0, -0.01]\nbox_max_m = [2.0, 2.0, 0.5]\n",
         scene.camera.yaw_rad
@@ -174,22 +174,57 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
+/// A master, the arm file and a driver serving push_small, for one test.
+struct Bench {
+    dir: PathBuf,
+    arm: PathBuf,
+    driver: Killed,
+    master: Killed,
+}
+
+impl Bench {
+    /// `None` (skipped) without `rosmaster`. `arm_prefix` goes first in the arm file.
+    fn start(test: &str, name: &str, driver_args: &[&str], arm_prefix: &str) -> Option<Bench> {
+        let rosmaster = rosmaster_or_skip(test)?;
+        let dir = temp_dir(name);
+        let (master, uri) = start_master(&rosmaster, &dir);
+        let arm = arm_file(&dir, &uri, arm_prefix);
+        let driver = start_driver(&dir, &arm, driver_args);
+        Some(Bench {
+            dir,
+            arm,
+            driver,
+            master,
+        })
+    }
+
+    /// Stops the driver (it writes its bag), then the master.
+    fn bag(self) -> Bag {
+        let Bench {
+            dir,
+            driver,
+            master,
+            ..
+        } = self;
+        let bag = read_bag(&dir, driver);
+        drop(master);
+        bag
+    }
+}
+
 #[test]
 fn the_arm_build_shapes_the_simulated_sand_over_ros_at_100_hz() {
     let test = "the_arm_build_shapes_the_simulated_sand_over_ros_at_100_hz";
-    let Some(rosmaster) = rosmaster_or_skip(test) else {
+    let Some(bench) = Bench::start(test, "loop", &[], "") else {
         return;
     };
-    let dir = temp_dir("loop");
-    let (_master, uri) = start_master(&rosmaster, &dir);
-    let arm = arm_file(&dir, &uri);
-    let driver = start_driver(&dir, &arm, &[]);
+    let (dir, arm) = (bench.dir.clone(), bench.arm.clone());
     let out = dir.join("run");
     let run = run_controller(&dir, &arm, &out);
     let stdout = String::from_utf8_lossy(&run.stdout);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stdout}\n{stderr}");
-    let bag = read_bag(&dir, driver);
+    let bag = bench.bag();
 
     // Two pushes, three errors, computed from the images the driver published.
     let summary: serde_json::Value = serde_json::from_str(
@@ -235,20 +270,17 @@ fn the_arm_build_shapes_the_simulated_sand_over_ros_at_100_hz() {
 #[test]
 fn a_camera_that_dies_mid_action_stops_the_arm_within_half_a_second() {
     let test = "a_camera_that_dies_mid_action_stops_the_arm_within_half_a_second";
-    let Some(rosmaster) = rosmaster_or_skip(test) else {
+    // The camera dies once the tool is down at pushing height: in the middle of the first push.
+    let Some(bench) = Bench::start(test, "camera", &["--camera-dies-below-m", "0.02"], "") else {
         return;
     };
-    let dir = temp_dir("camera");
-    let (_master, uri) = start_master(&rosmaster, &dir);
-    let arm = arm_file(&dir, &uri);
-    // The camera dies once the tool is down at pushing height: in the middle of the first push.
-    let driver = start_driver(&dir, &arm, &["--camera-dies-below-m", "0.02"]);
+    let (dir, arm) = (bench.dir.clone(), bench.arm.clone());
     let out = dir.join("run");
     let run = run_controller(&dir, &arm, &out);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success(), "the run must fail: {stderr}");
     assert!(stderr.contains("camera stopped"), "{stderr}");
-    let bag = read_bag(&dir, driver);
+    let bag = bench.bag();
     let died_s = bag.camera_died_s.expect("the camera died");
     let moving_after: Vec<f64> = bag
         .messages
@@ -271,13 +303,10 @@ fn a_camera_that_dies_mid_action_stops_the_arm_within_half_a_second() {
 #[test]
 fn ctrl_c_stops_the_arm_within_half_a_second() {
     let test = "ctrl_c_stops_the_arm_within_half_a_second";
-    let Some(rosmaster) = rosmaster_or_skip(test) else {
+    let Some(bench) = Bench::start(test, "sigint", &[], "") else {
         return;
     };
-    let dir = temp_dir("sigint");
-    let (_master, uri) = start_master(&rosmaster, &dir);
-    let arm = arm_file(&dir, &uri);
-    let driver = start_driver(&dir, &arm, &[]);
+    let (dir, arm) = (bench.dir.clone(), bench.arm.clone());
     let mut run = controller(&dir, &arm, &dir.join("run"))
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
@@ -303,7 +332,7 @@ fn ctrl_c_stops_the_arm_within_half_a_second() {
         .status();
     let status = run.wait().expect("the controller exits");
     assert!(!status.success(), "an interrupted run exits non-zero");
-    let bag = read_bag(&dir, driver);
+    let bag = bench.bag();
     let at = |m: &sandservo::sim_driver::BagEntry| bag.serving_since_unix_s + m.t_s;
     assert!(
         bag.messages
@@ -326,15 +355,10 @@ fn ctrl_c_stops_the_arm_within_half_a_second() {
 #[test]
 fn a_dry_run_publishes_nothing() {
     let test = "a_dry_run_publishes_nothing";
-    let Some(rosmaster) = rosmaster_or_skip(test) else {
+    let Some(bench) = Bench::start(test, "dry", &[], "dry_run = true\n") else {
         return;
     };
-    let dir = temp_dir("dry");
-    let (_master, uri) = start_master(&rosmaster, &dir);
-    let arm = arm_file(&dir, &uri);
-    let text = std::fs::read_to_string(&arm).expect("arm file");
-    std::fs::write(&arm, format!("dry_run = true\n{text}")).expect("dry-run arm file");
-    let driver = start_driver(&dir, &arm, &[]);
+    let (dir, arm) = (bench.dir.clone(), bench.arm.clone());
     // The arm does not move, so the first leg times out (2 s here).
     let params = dir.join("params.json");
     std::fs::write(&params, r#"{"servo": {"leg_timeout_s": 2.0}}"#).expect("params");
@@ -346,7 +370,7 @@ fn a_dry_run_publishes_nothing() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success(), "{stderr}");
     assert!(stderr.contains("dry run"), "{stderr}");
-    let bag = read_bag(&dir, driver);
+    let bag = bench.bag();
     assert!(
         bag.messages.is_empty(),
         "{} velocity messages reached the driver",
@@ -374,13 +398,13 @@ fn arm_binary(test: &str) -> Option<PathBuf> {
 #[test]
 fn the_simulator_free_arm_binary_runs_the_same_loop() {
     let test = "the_simulator_free_arm_binary_runs_the_same_loop";
-    let (Some(rosmaster), Some(bin)) = (rosmaster_or_skip(test), arm_binary(test)) else {
+    let Some(bin) = arm_binary(test) else {
         return;
     };
-    let dir = temp_dir("armbin");
-    let (_master, uri) = start_master(&rosmaster, &dir);
-    let arm = arm_file(&dir, &uri);
-    let driver = start_driver(&dir, &arm, &[]);
+    let Some(bench) = Bench::start(test, "armbin", &[], "") else {
+        return;
+    };
+    let (dir, arm) = (bench.dir.clone(), bench.arm.clone());
     let out = dir.join("run");
     let run = Command::new(bin)
         .arg("push_small")
@@ -396,7 +420,7 @@ fn the_simulator_free_arm_binary_runs_the_same_loop() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("e_k: "), "{stdout}");
-    let bag = read_bag(&dir, driver);
+    let bag = bench.bag();
     assert!(bag.messages.iter().any(|m| m.command != [0.0; 4]));
     assert!(out.join("summary.json").is_file() && out.join("iter_002.png").is_file());
 }
