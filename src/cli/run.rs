@@ -7,7 +7,7 @@ use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::policy::Orientation;
 use sandservo::controller::set_opencv_threads;
 use sandservo::controller::shaping::{
-    ExistingOutput, OutputFolder, RunOptions, StopRule, prepare_output_folder,
+    ExistingOutput, OutputFolder, RunOptions, RunSummary, StopRule, prepare_output_folder,
 };
 use sandservo::experiment::{Experiment, Outcome, folder_name};
 use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
@@ -287,16 +287,7 @@ pub fn run(args: &Args) -> Result<()> {
         std::process::exit(interrupted_status(signal));
     }
 
-    let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
-    println!(
-        "scene {} strategy {:?} seed {}",
-        summary.scene, summary.strategy, summary.seed
-    );
-    println!("e_k: {}", errors.join(" "));
-    println!(
-        "termination: {:?} at k = {} ({})",
-        summary.termination.rule, summary.termination.k, summary.termination.detail
-    );
+    print_trajectory(&summary);
     if let (Some(a), Some(b)) = (truth.iou_initial, truth.iou_final) {
         println!("ground-truth sand-mask IoU with the desired state: {a:.3} -> {b:.3}");
         let per: Vec<String> = truth
@@ -334,6 +325,20 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// The run's scene, strategy and seed, its `e_k` and how it ended.
+fn print_trajectory(summary: &RunSummary) {
+    let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
+    println!(
+        "scene {} strategy {:?} seed {}",
+        summary.scene, summary.strategy, summary.seed
+    );
+    println!("e_k: {}", errors.join(" "));
+    println!(
+        "termination: {:?} at k = {} ({})",
+        summary.termination.rule, summary.termination.k, summary.termination.detail
+    );
+}
+
 /// The run on the real arm: the desired image from `--desired` (or the scene's image
 /// target), then the loop, then its summary.
 #[cfg(feature = "kinova")]
@@ -344,17 +349,7 @@ fn run_on_arm(
     stop: &StopRequest,
     out: &std::path::Path,
 ) -> Result<()> {
-    let path = match (&args.desired, &checked.experiment().scene.target) {
-        (Some(p), _) => p.clone(),
-        (None, sandservo::scenes::Target::Image { path }) => path.clone(),
-        (None, _) => bail!(
-            "--arm needs the desired image I*: --desired PNG, or a scene whose target is an \
-             image (a scripted target needs the simulator)"
-        ),
-    };
-    let desired = image::open(&path)
-        .with_context(|| format!("desired image {}", path.display()))?
-        .to_rgb8();
+    let desired = ArmConfig::desired_image(args.desired.as_deref(), &checked.experiment().scene)?;
     eprintln!(
         "running on {} ({}, master {}) ...",
         arm.robot_name,
@@ -364,12 +359,7 @@ fn run_on_arm(
     let summary = checked.run_on_arm(arm, &desired, stop, &mut |record| {
         eprintln!("e_{} = {:.3}", record.k, record.error);
     })?;
-    let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
-    println!("e_k: {}", errors.join(" "));
-    println!(
-        "termination: {:?} at k = {} ({})",
-        summary.termination.rule, summary.termination.k, summary.termination.detail
-    );
+    print_trajectory(&summary);
     println!("output: {}", out.display());
     match summary.termination.rule {
         StopRule::Aborted => bail!("run aborted: {}", summary.termination.detail),

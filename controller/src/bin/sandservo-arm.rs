@@ -16,7 +16,7 @@ use sandservo_controller::shaping::{
     ExistingOutput, FolderRecorder, OutputFolder, RunOptions, Shaper, StopRule,
     prepare_output_folder,
 };
-use sandservo_scenes::{PushStrategy, Scene, Target, TerminationRule};
+use sandservo_scenes::{PushStrategy, Scene, TerminationRule};
 
 /// Runs one shaping experiment on the arm.
 #[derive(Debug, Parser)]
@@ -77,14 +77,7 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
         );
     }
     arm.calibrate(&mut scene, &mut params);
-    let desired_path = match (&args.desired, &scene.target) {
-        (Some(p), _) => p.clone(),
-        (None, Target::Image { path }) => path.clone(),
-        (None, _) => return Err("--desired PNG is needed: the scene's target is a script".into()),
-    };
-    let desired = image::open(&desired_path)
-        .map_err(|e| format!("desired image {}: {e}", desired_path.display()))?
-        .to_rgb8();
+    let desired = ArmConfig::desired_image(args.desired.as_deref(), &scene)?;
     let options = RunOptions {
         strategy: args.strategy,
         seed: args.seed,

@@ -242,6 +242,33 @@ impl ArmConfig {
         self.safety.validate()
     }
 
+    /// The desired image `I*` of a run on the arm: `flag` (`--desired`), else the scene's
+    /// image target; a scripted target needs the simulator and is refused.
+    pub fn desired_image(
+        flag: Option<&Path>,
+        scene: &sandservo_scenes::Scene,
+    ) -> Result<image::RgbImage, ArmConfigError> {
+        let path = match (flag, &scene.target) {
+            (Some(p), _) => p.to_path_buf(),
+            (None, sandservo_scenes::Target::Image { path }) => path.clone(),
+            (None, _) => {
+                return Err(ArmConfigError::Invalid {
+                    file: PathBuf::from(&scene.name),
+                    message: "a run on the arm needs the desired image I*: --desired PNG, or a \
+                              scene whose target is an image (a scripted target needs the \
+                              simulator)"
+                        .into(),
+                });
+            }
+        };
+        image::open(&path)
+            .map(|i| i.to_rgb8())
+            .map_err(|e| ArmConfigError::Io {
+                file: path,
+                message: format!("desired image: {e}"),
+            })
+    }
+
     /// Refuses the file in a build that cannot drive its plant.
     pub fn require_build(&self) -> Result<(), PlantError> {
         if self.plant.is_built() {
@@ -387,6 +414,16 @@ box_max_m = [0.3, -0.2, 0.25]
                 "{want}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn a_scripted_target_needs_a_desired_image_on_the_arm() {
+        let scene = sandservo_scenes::Scene::builtin("push_small").expect("a scripted scene");
+        let err = ArmConfig::desired_image(None, &scene).expect_err("no image");
+        assert!(err.to_string().contains("--desired PNG"), "{err}");
+        let err = ArmConfig::desired_image(Some(Path::new("/nonexistent/i.png")), &scene)
+            .expect_err("a missing file");
+        assert!(err.to_string().contains("/nonexistent/i.png"), "{err}");
     }
 
     #[test]
