@@ -11,8 +11,10 @@ set -euo pipefail
 # plotters draws the reports' text with system fonts (fontconfig, FreeType, DejaVu); the
 # report test opens the pages in headless Chromium. The arm build's tests run the controller
 # over a real ROS1 master (Debian's rosmaster) against the simulator behind the driver's topics.
+# The sweep tests submit array jobs to a private single-node Slurm (slurm-wlm, munge;
+# scripts/slurm-local.sh starts it).
 SANDSERVO_DEBIAN_PACKAGES=(libopencv-dev clang libclang-dev mesa-vulkan-drivers libvulkan1 pkg-config
-  libfontconfig1-dev libfreetype-dev fonts-dejavu-core chromium python3-rosmaster)
+  libfontconfig1-dev libfreetype-dev fonts-dejavu-core chromium python3-rosmaster slurm-wlm munge)
 
 missing=()
 for pkg in "${SANDSERVO_DEBIAN_PACKAGES[@]}"; do

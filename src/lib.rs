@@ -13,6 +13,7 @@
 //! - [`truth`]: ground truth measured beside a closed-loop run.
 //! - [`report`]: a run's report page, charts and image strip.
 //! - [`suite`]: the paper's experiments as one suite, with its report.
+//! - [`sweep`]: parameter sweeps, local or on Slurm, resumable, merged into one table.
 
 pub use sandservo_controller as controller;
 pub use sandservo_learn as learn;
@@ -28,4 +29,5 @@ pub mod report;
 #[cfg(feature = "kinova")]
 pub mod sim_driver;
 pub mod suite;
+pub mod sweep;
 pub mod truth;

@@ -38,6 +38,8 @@ enum Command {
     BenchPolicies(cli::bench_policies::Args),
     /// The paper's experiments in one command, with the suite report.
     Suite(cli::suite::Args),
+    /// Parameter sweeps: local on all cores, sharded, on Slurm; resumable; merged.
+    Sweep(cli::sweep::Args),
 }
 
 fn main() -> Result<()> {
@@ -54,5 +56,6 @@ fn main() -> Result<()> {
         Command::Report(args) => cli::report::run(&args),
         Command::BenchPolicies(args) => cli::bench_policies::run(&args),
         Command::Suite(args) => cli::suite::run(&args),
+        Command::Sweep(args) => cli::sweep::run(&args),
     }
 }

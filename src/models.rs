@@ -23,6 +23,24 @@ pub fn default_push_model() -> Result<PushNet, LearnError> {
     model_file::from_parts(&meta, WEIGHTS, what)
 }
 
+/// SHA-256 (hex) of the model `push_model(file)` loads: its weights and its description.
+/// Sweep ids of learned-strategy runs include it, so a retrained model makes new runs.
+pub fn model_sha256(file: Option<&Path>) -> std::io::Result<String> {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    match file {
+        Some(f) => {
+            h.update(std::fs::read(f)?);
+            h.update(std::fs::read(model_file::meta_path(f))?);
+        }
+        None => {
+            h.update(WEIGHTS);
+            h.update(META.as_bytes());
+        }
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
 /// `--model FILE` when given, else the default model.
 pub fn push_model(file: Option<&Path>) -> Result<PushNet, LearnError> {
     match file {

@@ -67,10 +67,19 @@ pub struct PolicyBench {
 }
 
 /// The set-ups of a benchmark's (scene, seed) pairs, each made by the first cell that needs it
-/// and dropped once the last cell of its pair has taken it.
-#[derive(Debug, Default)]
-pub struct SetupCache {
-    slots: std::sync::Mutex<BTreeMap<(usize, u64), SetupSlot>>,
+/// and dropped once the last cell of its pair has taken it. `K` names a pair: the scene's
+/// index and the seed in a benchmark, the scene's digest and the seed in a sweep.
+#[derive(Debug)]
+pub struct SetupCache<K = (usize, u64)> {
+    slots: std::sync::Mutex<BTreeMap<K, SetupSlot>>,
+}
+
+impl<K> Default for SetupCache<K> {
+    fn default() -> Self {
+        Self {
+            slots: std::sync::Mutex::new(BTreeMap::new()),
+        }
+    }
 }
 
 /// One (scene, seed) pair's set-up and how many of its cells have yet to take it.
@@ -80,22 +89,22 @@ struct SetupSlot {
     setup: Arc<SharedSetup>,
 }
 
-impl SetupCache {
-    /// The slot of `cell`'s (scene, seed) pair; `users` is how many cells the pair has.
-    fn take(&self, cell: &Cell, users: usize) -> Arc<SharedSetup> {
+impl<K: Ord + Clone> SetupCache<K> {
+    /// The slot of the pair `key`; `users` is how many cells the pair has. Every cell of the
+    /// pair takes it once, finished or not, so that the last one frees it.
+    pub fn take(&self, key: &K, users: usize) -> Arc<SharedSetup> {
         let mut slots = self
             .slots
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let key = (cell.scene, cell.seed);
-        let slot = slots.entry(key).or_insert_with(|| SetupSlot {
+        let slot = slots.entry(key.clone()).or_insert_with(|| SetupSlot {
             users_left: users,
             setup: Arc::new(SharedSetup::default()),
         });
         slot.users_left = slot.users_left.saturating_sub(1);
         let setup = Arc::clone(&slot.setup);
         if slot.users_left == 0 {
-            slots.remove(&key);
+            slots.remove(key);
         }
         setup
     }
@@ -134,7 +143,8 @@ pub struct RunRow {
 }
 
 impl RunRow {
-    fn new(summary: &RunSummary, truth: Option<&TruthRecord>) -> Self {
+    /// The row of a run's record and ground truth.
+    pub fn new(summary: &RunSummary, truth: Option<&TruthRecord>) -> Self {
         RunRow {
             scene: summary.scene.clone(),
             strategy: serde_name(&summary.strategy),
@@ -189,6 +199,9 @@ pub struct TableRow {
     pub scene: String,
     /// Push strategy.
     pub strategy: String,
+    /// The sweep's overrides of the row (`path=value, ...`; empty in a benchmark).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub setting: String,
     /// Runs (seeds) in the row.
     pub runs: usize,
     /// Runs that ended aborted (tool lost, timeout, vision failure).
@@ -224,20 +237,26 @@ pub fn table(rows: &[RunRow], bench: &PolicyBench) -> Vec<TableRow> {
     }
     groups
         .into_values()
-        .map(|g| TableRow {
-            scene: g[0].scene.clone(),
-            strategy: g[0].strategy.clone(),
-            runs: g.len(),
-            aborted: g.iter().filter(|r| r.termination == "aborted").count(),
-            final_error: MeanStd::of(g.iter().map(|r| r.final_error)),
-            iterations: MeanStd::of(g.iter().map(|r| f64::from(r.k_end))),
-            final_iou: MeanStd::of(g.iter().filter_map(|r| r.final_iou)),
-            final_height_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_height_rms_mm)),
-            final_shape_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_shape_rms_mm)),
-            sim_s: MeanStd::of(g.iter().map(|r| r.sim_s)),
-            wall_s: MeanStd::of(g.iter().map(|r| r.wall_s)),
-        })
+        .map(|g| summarize(&g, String::new()))
         .collect()
+}
+
+/// One row of the table over the runs `g` (at least one; all of one scene and strategy).
+pub fn summarize(g: &[&RunRow], setting: String) -> TableRow {
+    TableRow {
+        scene: g.first().map(|r| r.scene.clone()).unwrap_or_default(),
+        strategy: g.first().map(|r| r.strategy.clone()).unwrap_or_default(),
+        setting,
+        runs: g.len(),
+        aborted: g.iter().filter(|r| r.termination == "aborted").count(),
+        final_error: MeanStd::of(g.iter().map(|r| r.final_error)),
+        iterations: MeanStd::of(g.iter().map(|r| f64::from(r.k_end))),
+        final_iou: MeanStd::of(g.iter().filter_map(|r| r.final_iou)),
+        final_height_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_height_rms_mm)),
+        final_shape_rms_mm: MeanStd::of(g.iter().filter_map(|r| r.final_shape_rms_mm)),
+        sim_s: MeanStd::of(g.iter().map(|r| r.sim_s)),
+        wall_s: MeanStd::of(g.iter().map(|r| r.wall_s)),
+    }
 }
 
 /// What a cell's run told the caller (for progress lines).
@@ -366,7 +385,7 @@ impl PolicyBench {
             .iter()
             .filter(|c| (c.scene, c.seed) == (cell.scene, cell.seed))
             .count();
-        let shared = self.setups.take(cell, users);
+        let shared = self.setups.take(&(cell.scene, cell.seed), users);
         let experiment = Experiment {
             scene: self.scenes[cell.scene].clone(),
             params: self.params.clone(),
@@ -426,57 +445,92 @@ impl PolicyBench {
             ));
         }
         self.write(&self.out.join("runs.csv"), runs.as_bytes())?;
-        let ms =
-            |m: Option<MeanStd>| m.map_or(",".to_string(), |m| format!("{},{}", m.mean, m.std));
-        let mut csv = String::from(
-            "scene,strategy,runs,aborted,final_error_mean,final_error_std,iterations_mean,\
-             iterations_std,final_iou_mean,final_iou_std,final_height_rms_mm_mean,\
-             final_height_rms_mm_std,final_shape_rms_mm_mean,final_shape_rms_mm_std,sim_s_mean,\
-             sim_s_std,wall_s_mean,wall_s_std\n",
-        );
-        for t in &table {
-            csv.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{}\n",
-                csv_field(&t.scene),
-                t.strategy,
-                t.runs,
-                t.aborted,
-                ms(t.final_error),
-                ms(t.iterations),
-                ms(t.final_iou),
-                ms(t.final_height_rms_mm),
-                ms(t.final_shape_rms_mm),
-                ms(t.sim_s),
-                ms(t.wall_s)
-            ));
-        }
-        self.write(&self.out.join("table.csv"), csv.as_bytes())?;
-        self.write(
-            &self.out.join("table.json"),
-            serde_json::to_string_pretty(&table)?.as_bytes(),
-        )?;
-        let mut env = report::templates()?;
-        env.add_template("policy_table.html", TABLE_TEMPLATE)
-            .context("the table template")?;
-        let html = env
-            .get_template("policy_table.html")
-            .context("the table template")?
-            .render(minijinja::context! {
-                table => minijinja::value::Serde(&table),
-                runs => minijinja::value::Serde(rows),
-                dirs => rows.iter().map(|r| {
-                    let strategy = &r.strategy;
-                    format!("{}/{strategy}-s{}/report.html", folder_name(&r.scene), r.seed)
-                }).collect::<Vec<_>>(),
+        let links: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                let strategy = &r.strategy;
+                format!(
+                    "{}/{strategy}-s{}/report.html",
+                    folder_name(&r.scene),
+                    r.seed
+                )
             })
-            .context("rendering the table page")?;
-        self.write(&self.out.join("table.html"), html.as_bytes())?;
+            .collect();
+        write_table_files(&self.out, &table, rows, &links, &[])?;
         Ok(table)
     }
 
     fn write(&self, path: &Path, bytes: &[u8]) -> Result<()> {
         write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
     }
+}
+
+/// Writes `table.csv`, `table.json` and `table.html` into `out`: the table, then the runs
+/// with a link each to their report (`links[i]` for `rows[i]`, relative to `out`) and, in a
+/// sweep, their overrides (`settings[i]`; empty: no such column).
+pub fn write_table_files(
+    out: &Path,
+    table: &[TableRow],
+    rows: &[RunRow],
+    links: &[String],
+    settings: &[String],
+) -> Result<()> {
+    let write = |path: &Path, bytes: &[u8]| {
+        write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
+    };
+    let ms = |m: Option<MeanStd>| m.map_or(",".to_string(), |m| format!("{},{}", m.mean, m.std));
+    let with_setting = table.iter().any(|t| !t.setting.is_empty());
+    let mut csv = String::from(if with_setting {
+        "scene,strategy,setting,"
+    } else {
+        "scene,strategy,"
+    });
+    csv.push_str(
+        "runs,aborted,final_error_mean,final_error_std,iterations_mean,\
+         iterations_std,final_iou_mean,final_iou_std,final_height_rms_mm_mean,\
+         final_height_rms_mm_std,final_shape_rms_mm_mean,final_shape_rms_mm_std,sim_s_mean,\
+         sim_s_std,wall_s_mean,wall_s_std\n",
+    );
+    for t in table {
+        let setting = if with_setting {
+            format!("{},", csv_field(&t.setting))
+        } else {
+            String::new()
+        };
+        csv.push_str(&format!(
+            "{},{},{setting}{},{},{},{},{},{},{},{},{}\n",
+            csv_field(&t.scene),
+            t.strategy,
+            t.runs,
+            t.aborted,
+            ms(t.final_error),
+            ms(t.iterations),
+            ms(t.final_iou),
+            ms(t.final_height_rms_mm),
+            ms(t.final_shape_rms_mm),
+            ms(t.sim_s),
+            ms(t.wall_s)
+        ));
+    }
+    write(&out.join("table.csv"), csv.as_bytes())?;
+    write(
+        &out.join("table.json"),
+        serde_json::to_string_pretty(&table)?.as_bytes(),
+    )?;
+    let mut env = report::templates()?;
+    env.add_template("policy_table.html", TABLE_TEMPLATE)
+        .context("the table template")?;
+    let html = env
+        .get_template("policy_table.html")
+        .context("the table template")?
+        .render(minijinja::context! {
+            table => minijinja::value::Serde(&table),
+            runs => minijinja::value::Serde(rows),
+            dirs => minijinja::value::Serde(links),
+            settings => minijinja::value::Serde(settings),
+        })
+        .context("rendering the table page")?;
+    write(&out.join("table.html"), html.as_bytes())
 }
 
 /// The table as text for the terminal.
@@ -486,10 +540,24 @@ pub fn format_table(table: &[TableRow]) -> String {
             format!("{:.d$} ± {:.d$}", m.mean, m.std, d = digits)
         })
     };
+    // A sweep's rows differ by their setting: a column for it, as wide as the widest.
+    let setting_width = table
+        .iter()
+        .map(|t| t.setting.chars().count())
+        .max()
+        .unwrap_or(0);
+    let setting = |text: &str| {
+        if setting_width == 0 {
+            String::new()
+        } else {
+            format!("{text:<w$} ", w = setting_width.max(7))
+        }
+    };
     let mut s = format!(
-        "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
+        "{:<16} {:<9} {}{:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
         "scene",
         "strategy",
+        setting("setting"),
         "runs",
         "aborted",
         "final e_k",
@@ -502,9 +570,10 @@ pub fn format_table(table: &[TableRow]) -> String {
     );
     for t in table {
         s.push_str(&format!(
-            "{:<16} {:<9} {:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
+            "{:<16} {:<9} {}{:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
             t.scene,
             t.strategy,
+            setting(&t.setting),
             t.runs,
             t.aborted,
             ms(t.final_error, 4),
@@ -519,7 +588,8 @@ pub fn format_table(table: &[TableRow]) -> String {
     s
 }
 
-fn csv_field(s: &str) -> String {
+/// A CSV field, quoted when it holds a comma, a quote or a newline.
+pub fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {

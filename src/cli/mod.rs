@@ -15,6 +15,7 @@ pub mod report;
 pub mod run;
 pub mod scenes;
 pub mod suite;
+pub mod sweep;
 pub mod train;
 pub mod vision;
 

@@ -103,3 +103,37 @@ pub fn succeeded_or_skip(test: &str, output: &std::process::Output) -> bool {
     }
     panic!("{test}: {stderr}");
 }
+
+/// `sandservo ARGS` run in `dir`, its output captured.
+pub fn sandservo_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sandservo"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("sandservo runs")
+}
+
+/// A command's stdout and stderr, for assertion messages.
+pub fn output_text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A sweep folder's results by cell id, each with its file's text.
+pub fn sweep_results(
+    out: &Path,
+) -> std::collections::BTreeMap<String, (sandservo::sweep::run::CellResult, String)> {
+    let mut map = std::collections::BTreeMap::new();
+    for e in std::fs::read_dir(out.join("cells")).expect("cells") {
+        let p = e.expect("entry").path().join("result.json");
+        if let Ok(t) = std::fs::read_to_string(&p) {
+            let r: sandservo::sweep::run::CellResult =
+                serde_json::from_str(&t).expect("result parses");
+            map.insert(r.id.clone(), (r, t));
+        }
+    }
+    map
+}
