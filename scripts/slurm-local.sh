@@ -16,26 +16,36 @@ usage() { echo "usage: $0 start|stop DIR" >&2; exit 2; }
 [ $# -eq 2 ] || usage
 action=$1
 dir=$(mkdir -p "$2" && cd "$2" && pwd)
+case "$dir" in
+  *[[:space:]]* | *%* | *'$'* | *'`'* | *'"'* | *"'"*)
+    echo "slurm-local: $dir: slurm.conf paths cannot hold spaces, quotes, \$, \` or %" >&2
+    exit 2 ;;
+esac
 
 stop() {
   for daemon in slurmd slurmctld munged; do
     pidfile="$dir/$daemon.pid"
     if [ -f "$pidfile" ]; then
       pid=$(cat "$pidfile")
-      kill "$pid" 2>/dev/null || true
-      for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-      kill -9 "$pid" 2>/dev/null || true
+      # Only the daemon this cluster started (a stale pid file may name another process).
+      if [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = "$daemon" ]; then
+        kill "$pid" 2>/dev/null || true
+        for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+        kill -9 "$pid" 2>/dev/null || true
+      fi
       rm -f "$pidfile"
     fi
   done
 }
 
-free_port() {
+# Two distinct free ports on loopback, held together while chosen.
+free_ports() {
   python3 - <<'EOF'
 import socket
-s = socket.socket()
-s.bind(("127.0.0.1", 0))
-print(s.getsockname()[1])
+a, b = socket.socket(), socket.socket()
+a.bind(("127.0.0.1", 0))
+b.bind(("127.0.0.1", 0))
+print(a.getsockname()[1], b.getsockname()[1])
 EOF
 }
 
@@ -65,6 +75,8 @@ for tool in munged mungekey slurmctld slurmd sbatch squeue scontrol; do
   command -v "$tool" >/dev/null 2>&1 || { echo "slurm-local: $tool not found (apt-get install slurm-wlm munge)" >&2; exit 1; }
 done
 stop
+# Whatever fails from here stops what has started.
+trap 'echo "slurm-local: start failed; stopping what started (logs in $dir)" >&2; stop' ERR
 mkdir -p "$dir/spool/ctld" "$dir/spool/d" "$dir/munge"
 chmod 700 "$dir/munge"
 
@@ -80,8 +92,7 @@ wait_for munged 10 test -S "$socket"
 # The node as slurmd sees it (CPUs, memory), one partition, no accounting database: job
 # states come from squeue/scontrol, which keep finished jobs for MinJobAge seconds.
 node_line=$(slurmd -C | head -n 1 | sed -E 's/^NodeName=[^ ]+ //')
-ctld_port=$(free_port)
-d_port=$(free_port)
+read -r ctld_port d_port < <(free_ports)
 cat >"$dir/slurm.conf" <<EOF
 ClusterName=sandservo-local
 SlurmctldHost=localhost(127.0.0.1)
@@ -118,12 +129,11 @@ NodeName=sandservo-local NodeAddr=127.0.0.1 $node_line State=UNKNOWN
 PartitionName=local Nodes=sandservo-local Default=YES MaxTime=INFINITE State=UP
 EOF
 
-cat >"$dir/env.sh" <<EOF
-export SLURM_CONF=$dir/slurm.conf
-EOF
+printf 'export SLURM_CONF=%q\n' "$dir/slurm.conf" >"$dir/env.sh"
 export SLURM_CONF="$dir/slurm.conf"
 slurmctld -f "$SLURM_CONF"
 wait_for slurmctld 20 scontrol ping
 slurmd -f "$SLURM_CONF" -N sandservo-local
 wait_for "node sandservo-local" 30 bash -c 'sinfo -h -N -o %T | grep -qE "^(idle|mixed|allocated)"'
+trap - ERR
 echo "slurm-local: up in $dir (source $dir/env.sh)"

@@ -23,15 +23,30 @@ pub fn default_push_model() -> Result<PushNet, LearnError> {
     model_file::from_parts(&meta, WEIGHTS, what)
 }
 
+/// Largest model file hashed, bytes (the paper's network is 0.1 MiB).
+pub const MAX_MODEL_BYTES: u64 = 256 << 20;
+
 /// SHA-256 (hex) of the model `push_model(file)` loads: its weights and its description.
 /// Sweep ids of learned-strategy runs include it, so a retrained model makes new runs.
 pub fn model_sha256(file: Option<&Path>) -> std::io::Result<String> {
     use sha2::{Digest, Sha256};
+    // Read no more than a model can be (a device or a huge file is refused, not loaded).
+    let read = |p: &Path| -> std::io::Result<Vec<u8>> {
+        let len = std::fs::metadata(p)?.len();
+        if len > MAX_MODEL_BYTES || !p.is_file() {
+            return Err(std::io::Error::other(format!(
+                "{}: not a model file (a file of at most {} MiB)",
+                p.display(),
+                MAX_MODEL_BYTES >> 20
+            )));
+        }
+        std::fs::read(p)
+    };
     let mut h = Sha256::new();
     match file {
         Some(f) => {
-            h.update(std::fs::read(f)?);
-            h.update(std::fs::read(model_file::meta_path(f))?);
+            h.update(read(f)?);
+            h.update(read(&model_file::meta_path(f))?);
         }
         None => {
             h.update(WEIGHTS);

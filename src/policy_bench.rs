@@ -125,9 +125,11 @@ pub struct RunRow {
     pub k_end: u32,
     /// Actions made.
     pub actions: usize,
-    /// `e_1`.
+    /// `e_1` (NaN, written `null`, when the run observed nothing).
+    #[serde(deserialize_with = "nan_if_null")]
     pub first_error: f64,
-    /// The last `e_k`.
+    /// The last `e_k` (NaN, written `null`, when the run observed nothing).
+    #[serde(deserialize_with = "nan_if_null")]
     pub final_error: f64,
     /// Ground-truth IoU with the desired state after the last action.
     pub final_iou: Option<f64>,
@@ -161,6 +163,12 @@ impl RunRow {
             wall_s: summary.wall_secs + truth.map_or(0.0, |t| t.setup_wall_secs),
         }
     }
+}
+
+/// Reads a number that JSON holds as `null` when it was NaN (serde_json writes NaN so, and
+/// would not read it back as a number).
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Mean and standard deviation (sample, `n - 1`; 0 for one value) of what was measured.

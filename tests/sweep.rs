@@ -119,7 +119,8 @@ fn a_local_sweep_runs_every_cell_resumes_and_merges_one_row_per_cell() {
                 .field_with_name("roi.padding_px")
                 .expect("setting column")
                 .data_type(),
-            &arrow_schema::DataType::Float64
+            &arrow_schema::DataType::Int64,
+            "whole-number settings stay whole numbers"
         );
         let finals = batch
             .column_by_name("final_error")
@@ -175,10 +176,14 @@ fn a_local_sweep_runs_every_cell_resumes_and_merges_one_row_per_cell() {
     );
     std::fs::remove_dir_all(out.join("from-elsewhere")).expect("clean");
 
-    // A grown plan in the same folder: the earlier cells are kept, the new one runs.
+    // A grown plan in the same folder: one value more, and a new axis at its default value.
+    // The earlier cells are kept (not redone) and labelled by the new plan; the new one runs.
     std::fs::write(
         dir.join("plan.toml"),
-        PLAN.replace("[5, 20]", "[5, 20, 40]"),
+        format!(
+            "{}\"roi.min_area_px\" = [200]\n",
+            PLAN.replace("[5, 20]", "[5, 20, 40]")
+        ),
     )
     .expect("plan");
     let o = common::sandservo_in(&dir, &["sweep", "plan.toml", "--out", "out"]);
@@ -193,6 +198,19 @@ fn a_local_sweep_runs_every_cell_resumes_and_merges_one_row_per_cell() {
         "{}",
         common::output_text(&o)
     );
+    let o = common::sandservo_in(&dir, &["sweep", "merge", "out"]);
+    assert!(o.status.success(), "{}", common::output_text(&o));
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "roi.min_area_px")
+        .expect("the new axis's column");
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 3);
+    for row in rows {
+        assert_eq!(row.split(',').nth(col), Some("200"), "{row}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -161,7 +161,12 @@ model = "push_default.safetensors"
     // resolved anew keeps its max cell and makes a new learned cell.
     let meta = std::fs::read_to_string(dir.join("push_default.json")).expect("meta");
     std::fs::write(dir.join("push_default.json"), format!("{meta}\n")).expect("write");
-    let msg = format!("{:#}", Plan::load(&json).expect_err("stale model refused"));
+    // Reading it back (to merge or list) is fine; running it is refused.
+    let stale = Plan::load(&json).expect("a resolved plan reads back whatever the model");
+    let msg = format!(
+        "{:#}",
+        stale.check_model().expect_err("stale model refused")
+    );
     assert!(msg.contains("changed since the plan was resolved"), "{msg}");
     let again = ids(&Plan::from_toml(text, &dir).expect("plan"));
     assert_eq!(again[0], ids(&with_file)[0], "the max cell keeps its id");
@@ -171,6 +176,58 @@ model = "push_default.safetensors"
         "the learned cell is a new run"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_scene_setting_of_the_strategy_runs_that_strategy() {
+    // Without a plan-level list, each setting runs its own strategy.
+    let p = plan(
+        "name = \"t\"\nscenes = [\"push_small\"]\nseeds = 1\n[grid]\n\"scene.protocol.strategy\" = [\"max\", \"average\"]",
+    )
+    .expect("plan");
+    let e = p.expand().expect("expands");
+    let strategies: Vec<String> = e
+        .cells
+        .iter()
+        .map(|c| format!("{:?}", c.strategy))
+        .collect();
+    assert_eq!(strategies, ["Max", "Average"]);
+}
+
+#[test]
+fn ids_ignore_a_scene_description_and_params_left_at_their_defaults() {
+    let a = ids(&plan(BASE).expect("plan"));
+    // A case that also sets a params field to its default value is the same run.
+    let with_default = BASE.replace(
+        "\"termination.relaxed_max_increase\" = 0.005\n",
+        "\"termination.relaxed_max_increase\" = 0.005\n\"roi.min_area_px\" = 200\n",
+    );
+    assert_eq!(a, ids(&plan(&with_default).expect("plan")));
+}
+
+#[test]
+fn a_result_with_no_error_reads_back() {
+    // An aborted run that observed nothing has NaN errors: JSON writes null, and reads it back.
+    let mut r: sandservo::sweep::run::CellResult = serde_json::from_value(serde_json::json!({
+        "id": "x", "setting": {},
+        "row": {"scene": "s", "strategy": "max", "seed": 1, "termination": "aborted",
+                "k_end": 1, "actions": 0, "first_error": 0.5, "final_error": 0.5,
+                "final_iou": null, "final_height_rms_mm": null, "final_shape_rms_mm": null,
+                "sim_s": 0.0, "wall_s": 1.0},
+        "best_error": 0.5, "attempts": 1, "shard": "0/1", "host": "h",
+        "started_unix_s": 0.0, "finished_unix_s": 1.0, "experiment_wall_s": 1.0,
+        "cell_wall_s": 1.0, "read_back": false
+    }))
+    .expect("result");
+    r.row.first_error = f64::NAN;
+    r.row.final_error = f64::NAN;
+    r.best_error = f64::NAN;
+    let text = serde_json::to_string(&r).expect("json");
+    assert!(text.contains("\"best_error\":null"), "{text}");
+    let back: sandservo::sweep::run::CellResult = serde_json::from_str(&text).expect("reads back");
+    assert!(
+        back.best_error.is_nan() && back.row.first_error.is_nan() && back.row.final_error.is_nan()
+    );
 }
 
 #[test]
@@ -337,6 +394,7 @@ sbatch_options = ["--account=lab"]
         &e,
         Some(3),
         Path::new("/opt/sandservo"),
+        Path::new("/shared/sw/plan-0123.json"),
         Path::new("/shared/sw"),
     )
     .expect("script");
@@ -354,18 +412,71 @@ sbatch_options = ["--account=lab"]
         "#SBATCH --account=lab\n",
         "#SBATCH --job-name=sandservo-study\n",
         "shards=3\n",
-        "exec '/opt/sandservo' sweep '/shared/sw/plan.json' --out '/shared/sw' --shard \"$task/$shards\" --jobs \"${SLURM_CPUS_PER_TASK:-1}\"\n",
+        "exec '/opt/sandservo' sweep '/shared/sw/plan-0123.json' --out '/shared/sw' --shard \"$task/$shards\" --jobs \"${SLURM_CPUS_PER_TASK:-1}\"\n",
     ] {
         assert!(s.text.contains(line), "{line:?} not in:\n{}", s.text);
     }
     assert!(s.text.starts_with("#!/bin/bash\n"));
     assert!(s.text.contains("SLURM_ARRAY_TASK_ID"));
+    let script = |shards: Option<usize>, binary: &str, out: &str| {
+        slurm::script(
+            &p,
+            &e,
+            shards,
+            Path::new(binary),
+            Path::new("/o/plan.json"),
+            Path::new(out),
+        )
+    };
     // More shards than cells: one cell each.
-    let many = slurm::script(&p, &e, Some(50), Path::new("/b"), Path::new("/o")).expect("script");
-    assert_eq!(many.shards, 20);
+    assert_eq!(script(Some(50), "/b", "/o").expect("script").shards, 20);
     // Default: one task per 8 cells.
-    let default = slurm::script(&p, &e, None, Path::new("/b"), Path::new("/o")).expect("script");
-    assert_eq!(default.shards, 3);
-    assert!(slurm::script(&p, &e, Some(2), Path::new("rel"), Path::new("/o")).is_err());
-    assert!(slurm::script(&p, &e, Some(2), Path::new("/b"), Path::new("/o'; rm -rf /")).is_err());
+    assert_eq!(script(None, "/b", "/o").expect("script").shards, 3);
+    assert!(script(Some(2), "rel", "/o").is_err());
+    assert!(script(Some(2), "/b", "/o'; rm -rf /").is_err());
+    // #SBATCH lines are not shell: a folder with a space or a `%` is refused.
+    assert!(script(Some(2), "/b", "/my sweeps").is_err());
+    assert!(script(Some(2), "/b", "/o%j").is_err());
+
+    // A scene setting's budget sizes the time; setup lines come before the run; the default
+    // array stays within Slurm's default MaxArraySize.
+    let p = plan(
+        r#"
+name = "big"
+scenes = ["push_small"]
+strategies = ["max"]
+seeds = 10000
+[grid]
+"scene.protocol.max_iterations" = [2, 40]
+[slurm]
+setup = ["module load opencv", "export X=1"]
+"#,
+    )
+    .expect("plan");
+    let e = p.expand().expect("expands");
+    let s = slurm::script(
+        &p,
+        &e,
+        Some(20000 / 2),
+        Path::new("/b"),
+        Path::new("/o/p.json"),
+        Path::new("/o"),
+    )
+    .expect("script");
+    // Shards of 2 cells, one core: 2 runs of 1 + 0.5 x 40 min, + 5.
+    assert_eq!(s.minutes_per_task, 2 * 21 + 5);
+    assert!(
+        s.text
+            .contains("set -euo pipefail\nmodule load opencv\nexport X=1\n")
+    );
+    let default = slurm::script(
+        &p,
+        &e,
+        None,
+        Path::new("/b"),
+        Path::new("/o/p.json"),
+        Path::new("/o"),
+    )
+    .expect("script");
+    assert_eq!(default.shards, slurm::DEFAULT_MAX_SHARDS);
 }

@@ -142,10 +142,6 @@ pub fn run_all(
         ProgressStyle::with_template("{bar:30} {pos}/{len} runs [{elapsed} < {eta}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .context("the experiment pool")?;
     let failures = Mutex::new(Vec::new());
     // One line per finished run: above the bars on a terminal, plain lines in a log.
     let line = |text: String| {
@@ -155,7 +151,7 @@ pub fn run_all(
             let _ = multi.println(text);
         }
     };
-    let rows: Vec<_> = pool.install(|| {
+    let rows: Vec<_> = super::in_joined_pool(jobs, || {
         cells
             .par_iter()
             .filter_map(|cell| {
@@ -199,7 +195,7 @@ pub fn run_all(
                 }
             })
             .collect()
-    });
+    })?;
     overall.finish_and_clear();
     let failures = failures.into_inner().unwrap_or_default();
     Ok((rows, failures, stop))

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::set_opencv_threads;
 use sandservo::sweep::merge::{merge, write_outputs};
-use sandservo::sweep::run::{PLAN_JSON, PlanChange};
+use sandservo::sweep::run::PlanChange;
 use sandservo::sweep::{Outcome, Plan, Shard, Sweep, slurm};
 
 const AFTER_HELP: &str = "\
@@ -135,13 +135,17 @@ fn run_plan(path: &Path, args: &RunArgs) -> Result<()> {
         bail!("--jobs {jobs}: want 1 to 256");
     }
     let shard = args.shard.unwrap_or(Shard::ALL);
+    plan.check_model()?;
     let sweep = Sweep::new(plan, &out)?;
-    // A shard task reads the folder's own plan.json; only a whole plan run (re)writes it.
-    let reads_own_plan = path
-        .canonicalize()
-        .ok()
-        .zip(out.join(PLAN_JSON).canonicalize().ok())
-        .is_some_and(|(a, b)| a == b);
+    // A task of `sweep slurm`'s script reads a resolved plan inside the folder and leaves the
+    // folder's plan.json alone.
+    let reads_own_plan = path.extension().is_some_and(|e| e == "json")
+        && path
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .zip(out.canonicalize().ok())
+            .is_some_and(|(a, b)| a == b);
     if !reads_own_plan {
         match sweep.write_plan()? {
             PlanChange::New | PlanChange::Same => {}
@@ -167,12 +171,8 @@ fn run_plan(path: &Path, args: &RunArgs) -> Result<()> {
         signal_hook::flag::register_usize(signal, stop.cell(), signal as usize)
             .context("installing the signal handlers")?;
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .context("the run pool")?;
     let tally = Mutex::new(Tally::default());
-    pool.install(|| {
+    super::in_joined_pool(jobs, || {
         cells.par_iter().zip(&users).for_each(|(cell, &users)| {
             let outcome = sweep.run_cell(cell, shard, users, &stop, &mut |_| {});
             let what = format!("{} ({})", cell.id, sweep.expansion.describe(cell));
@@ -217,7 +217,7 @@ fn run_plan(path: &Path, args: &RunArgs) -> Result<()> {
                 }
             }
         });
-    });
+    })?;
     let t = tally.into_inner().unwrap_or_default();
     let wall = t0.elapsed().as_secs_f64();
     let mut overhead = t.overhead_s.clone();
@@ -259,11 +259,24 @@ fn run_plan(path: &Path, args: &RunArgs) -> Result<()> {
             t.failed.join("\n")
         );
     }
+    if t.busy > 0 {
+        // Not an error of this process, but its shard is not done: say so in the exit status
+        // (EX_TEMPFAIL), so that a Slurm task shows it.
+        eprintln!(
+            "{} cell(s) held by another process: rerun once it ends (a stale lock is released \
+             when its process dies)",
+            t.busy
+        );
+        std::process::exit(EXIT_BUSY);
+    }
     if shard == Shard::ALL {
         println!("merge: sandservo sweep merge {}", out.display());
     }
     Ok(())
 }
+
+/// Exit status when cells were left to another process (`EX_TEMPFAIL`).
+const EXIT_BUSY: i32 = 75;
 
 #[derive(Debug, Default)]
 struct Tally {
@@ -296,6 +309,7 @@ fn write_script(
     if !binary.is_file() {
         bail!("--binary {}: no such file", binary.display());
     }
+    plan.check_model()?;
     let sweep = Sweep::new(plan, &out)?;
     if let PlanChange::Changed { kept, earlier } = sweep.write_plan()? {
         eprintln!(
@@ -303,7 +317,17 @@ fn write_script(
             out.display()
         );
     }
-    let script = slurm::script(&sweep.plan, &sweep.expansion, shards, &binary, &out)?;
+    // The tasks read a copy named by its content, so that a later `sweep` or `sweep slurm`
+    // of an edited plan into this folder cannot change the slices of queued tasks.
+    let plan_file = sweep.write_frozen_plan()?;
+    let script = slurm::script(
+        &sweep.plan,
+        &sweep.expansion,
+        shards,
+        &binary,
+        &plan_file,
+        &out,
+    )?;
     let script_path = out.join("sweep.sbatch");
     sandservo::controller::shaping::write_atomic(&script_path, script.text.as_bytes())
         .with_context(|| format!("writing {}", script_path.display()))?;

@@ -10,7 +10,8 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use arrow_array::{
-    ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
+    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt32Array,
+    UInt64Array,
 };
 use arrow_schema::{DataType, Field, Schema};
 use serde::Serialize;
@@ -129,7 +130,11 @@ pub fn merge(dir: &Path) -> Result<Merged> {
                         list.iter().map(|(p, _)| p.clone()).collect(),
                     );
                 }
-                results.push(list.swap_remove(0).1);
+                // Labelled by this plan: a cell kept from an earlier plan may have been
+                // described by fewer overrides (a new axis whose value is the default).
+                let mut r = list.swap_remove(0).1;
+                r.setting = expansion.setting(cell).clone();
+                results.push(r);
             }
             None => {
                 let failed =
@@ -245,8 +250,8 @@ pub struct MergeFiles {
     pub table: Vec<TableRow>,
 }
 
-/// One column of the merged table: its name and its value in a row.
-type Column<'a> = (&'a str, fn(&CellResult) -> Cell);
+/// One column of the merged table: its name, its Parquet type and its value in a row.
+type Column<'a> = (&'a str, Kind, fn(&CellResult) -> Cell);
 
 /// A value of the merged table.
 enum Cell {
@@ -256,32 +261,47 @@ enum Cell {
     OptNum(Option<f64>),
 }
 
+/// A column's type, fixed whatever the rows (an empty merge has the same schema).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Text,
+    U32,
+    U64,
+    F64,
+    OptF64,
+}
+
 const COLUMNS: &[Column<'static>] = &[
-    ("termination", |r| Cell::Text(r.row.termination.clone())),
-    ("k_end", |r| Cell::Int(u64::from(r.row.k_end))),
-    ("actions", |r| Cell::Int(r.row.actions as u64)),
-    ("first_error", |r| Cell::Num(r.row.first_error)),
-    ("final_error", |r| Cell::Num(r.row.final_error)),
-    ("best_error", |r| Cell::Num(r.best_error)),
-    ("final_iou", |r| Cell::OptNum(r.row.final_iou)),
-    ("final_height_rms_mm", |r| {
+    ("termination", Kind::Text, |r| {
+        Cell::Text(r.row.termination.clone())
+    }),
+    ("k_end", Kind::U32, |r| Cell::Int(u64::from(r.row.k_end))),
+    ("actions", Kind::U64, |r| Cell::Int(r.row.actions as u64)),
+    ("first_error", Kind::F64, |r| Cell::Num(r.row.first_error)),
+    ("final_error", Kind::F64, |r| Cell::Num(r.row.final_error)),
+    ("best_error", Kind::F64, |r| Cell::Num(r.best_error)),
+    ("final_iou", Kind::OptF64, |r| Cell::OptNum(r.row.final_iou)),
+    ("final_height_rms_mm", Kind::OptF64, |r| {
         Cell::OptNum(r.row.final_height_rms_mm)
     }),
-    ("final_shape_rms_mm", |r| {
+    ("final_shape_rms_mm", Kind::OptF64, |r| {
         Cell::OptNum(r.row.final_shape_rms_mm)
     }),
-    ("sim_s", |r| Cell::Num(r.row.sim_s)),
-    ("wall_s", |r| Cell::Num(r.row.wall_s)),
-    ("experiment_wall_s", |r| Cell::Num(r.experiment_wall_s)),
-    ("cell_wall_s", |r| Cell::Num(r.cell_wall_s)),
-    ("attempts", |r| Cell::Int(u64::from(r.attempts))),
-    ("shard", |r| Cell::Text(r.shard.clone())),
-    ("host", |r| Cell::Text(r.host.clone())),
+    ("sim_s", Kind::F64, |r| Cell::Num(r.row.sim_s)),
+    ("wall_s", Kind::F64, |r| Cell::Num(r.row.wall_s)),
+    ("experiment_wall_s", Kind::F64, |r| {
+        Cell::Num(r.experiment_wall_s)
+    }),
+    ("cell_wall_s", Kind::F64, |r| Cell::Num(r.cell_wall_s)),
+    ("attempts", Kind::U32, |r| Cell::Int(u64::from(r.attempts))),
+    ("shard", Kind::Text, |r| Cell::Text(r.shard.clone())),
+    ("host", Kind::Text, |r| Cell::Text(r.host.clone())),
 ];
 
 /// How a setting column is stored: numbers as numbers, booleans as booleans, the rest as text.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum SettingType {
+    Int,
     Number,
     Bool,
     Text,
@@ -289,7 +309,9 @@ enum SettingType {
 
 fn setting_type(results: &[CellResult], path: &str) -> SettingType {
     let values: Vec<&Value> = results.iter().filter_map(|r| r.setting.get(path)).collect();
-    if values.iter().all(|v| v.is_number()) {
+    if values.iter().all(|v| v.is_i64()) {
+        SettingType::Int
+    } else if values.iter().all(|v| v.is_number()) {
         SettingType::Number
     } else if values.iter().all(|v| v.is_boolean()) {
         SettingType::Bool
@@ -322,7 +344,7 @@ pub fn write_outputs(dir: &Path, merged: &Merged) -> Result<MergeFiles> {
         csv.push(',');
         csv.push_str(&csv_field(p));
     }
-    for (name, _) in COLUMNS {
+    for (name, _, _) in COLUMNS {
         csv.push(',');
         csv.push_str(name);
     }
@@ -341,7 +363,7 @@ pub fn write_outputs(dir: &Path, merged: &Merged) -> Result<MergeFiles> {
                 csv.push_str(&csv_field(&setting_text(v)));
             }
         }
-        for (_, get) in COLUMNS {
+        for (_, _, get) in COLUMNS {
             csv.push(',');
             match get(r) {
                 Cell::Text(s) => csv.push_str(&csv_field(&s)),
@@ -445,6 +467,14 @@ fn write_parquet(path: &Path, results: &[CellResult], paths: &[String]) -> Resul
     for p in paths {
         let values = results.iter().map(|r| r.setting.get(p));
         let (ty, col): (DataType, ArrayRef) = match setting_type(results, p) {
+            SettingType::Int => (
+                DataType::Int64,
+                Arc::new(
+                    values
+                        .map(|v| v.and_then(Value::as_i64))
+                        .collect::<Int64Array>(),
+                ),
+            ),
             SettingType::Number => (
                 DataType::Float64,
                 Arc::new(
@@ -469,64 +499,50 @@ fn write_parquet(path: &Path, results: &[CellResult], paths: &[String]) -> Resul
         fields.push(Field::new(p, ty, true));
         columns.push(col);
     }
-    for (name, get) in COLUMNS {
+    for (name, kind, get) in COLUMNS {
         let cells: Vec<Cell> = results.iter().map(get).collect();
-        let (ty, nullable, col): (DataType, bool, ArrayRef) = match cells.first() {
-            Some(Cell::Text(_)) | None => (
+        let text = |c: &Cell| match c {
+            Cell::Text(s) => s.clone(),
+            _ => String::new(),
+        };
+        let int = |c: &Cell| match c {
+            Cell::Int(i) => *i,
+            _ => 0,
+        };
+        let num = |c: &Cell| match c {
+            Cell::Num(x) => Some(*x),
+            Cell::OptNum(x) => *x,
+            _ => None,
+        };
+        let (ty, col): (DataType, ArrayRef) = match kind {
+            Kind::Text => (
                 DataType::Utf8,
-                false,
-                Arc::new(StringArray::from_iter_values(cells.iter().map(
-                    |c| match c {
-                        Cell::Text(s) => s.as_str(),
-                        _ => "",
-                    },
-                ))),
+                Arc::new(StringArray::from_iter_values(cells.iter().map(text))),
             ),
-            Some(Cell::Int(_)) if *name == "k_end" || *name == "attempts" => (
+            Kind::U32 => (
                 DataType::UInt32,
-                false,
-                Arc::new(UInt32Array::from_iter_values(cells.iter().map(
-                    |c| match c {
-                        Cell::Int(i) => u32::try_from(*i).unwrap_or(u32::MAX),
-                        _ => 0,
-                    },
-                ))),
-            ),
-            Some(Cell::Int(_)) => (
-                DataType::UInt64,
-                false,
-                Arc::new(UInt64Array::from_iter_values(cells.iter().map(
-                    |c| match c {
-                        Cell::Int(i) => *i,
-                        _ => 0,
-                    },
-                ))),
-            ),
-            Some(Cell::Num(_)) => (
-                DataType::Float64,
-                false,
-                Arc::new(Float64Array::from_iter_values(cells.iter().map(
-                    |c| match c {
-                        Cell::Num(x) => *x,
-                        _ => f64::NAN,
-                    },
-                ))),
-            ),
-            Some(Cell::OptNum(_)) => (
-                DataType::Float64,
-                true,
-                Arc::new(
+                Arc::new(UInt32Array::from_iter_values(
                     cells
                         .iter()
-                        .map(|c| match c {
-                            Cell::OptNum(x) => *x,
-                            _ => None,
-                        })
-                        .collect::<Float64Array>(),
-                ),
+                        .map(|c| u32::try_from(int(c)).unwrap_or(u32::MAX)),
+                )),
+            ),
+            Kind::U64 => (
+                DataType::UInt64,
+                Arc::new(UInt64Array::from_iter_values(cells.iter().map(int))),
+            ),
+            Kind::F64 => (
+                DataType::Float64,
+                Arc::new(Float64Array::from_iter_values(
+                    cells.iter().map(|c| num(c).unwrap_or(f64::NAN)),
+                )),
+            ),
+            Kind::OptF64 => (
+                DataType::Float64,
+                Arc::new(cells.iter().map(num).collect::<Float64Array>()),
             ),
         };
-        fields.push(Field::new(*name, ty, nullable));
+        fields.push(Field::new(*name, ty, *kind == Kind::OptF64));
         columns.push(col);
     }
     let schema = Arc::new(Schema::new(fields));

@@ -24,6 +24,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::{Context, Result, bail, ensure};
 use sandservo_controller::Params;
@@ -46,6 +47,8 @@ pub const MAX_SEEDS: usize = 10_000;
 pub const PLAN_FORMAT: u32 = 1;
 /// Hex digits of a cell id (64 bits of SHA-256).
 pub const ID_HEX_DIGITS: usize = 16;
+/// Most bytes of scene copies a plan's settings may make (1 GiB).
+pub const MAX_VARIANT_BYTES: usize = 1 << 30;
 /// Override paths under this prefix change the scene; all others the params.
 pub const SCENE_PREFIX: &str = "scene.";
 
@@ -137,9 +140,11 @@ pub type Setting = BTreeMap<String, Value>;
 /// One run of a sweep.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Cell {
-    /// The stable id: the first [`ID_HEX_DIGITS`] hex digits of the SHA-256 of everything
-    /// the run depends on (the scene and params with the overrides applied, strategy, seed,
-    /// budget, termination rule, the model's digest for the learned strategy, plan format).
+    /// The stable id: the first [`ID_HEX_DIGITS`] hex digits of the SHA-256 of the run as the
+    /// plan describes it: the scene with the overrides applied (without its description), the
+    /// params that differ from the defaults, strategy, seed, budget, termination rule, the
+    /// model's digest for the learned strategy, and the plan format. Not sandservo's version:
+    /// after an upgrade that changes results, sweep into a new folder.
     pub id: String,
     /// Index into [`Expansion::variants`].
     pub variant: usize,
@@ -158,12 +163,15 @@ pub struct Variant {
     pub scene_index: usize,
     /// Index of the setting in [`Expansion::settings`].
     pub setting: usize,
-    /// The scene with the `scene.` overrides.
-    pub scene: Scene,
+    /// The scene with the `scene.` overrides (shared with the plan's when there is none).
+    pub scene: Arc<Scene>,
     /// The params with the other overrides.
     pub params: Params,
-    /// SHA-256 of the scene alone (runs of one scene digest and seed share a set-up).
+    /// SHA-256 of the scene (without its description and seed): runs of one scene digest and
+    /// seed share a set-up.
     pub scene_digest: String,
+    /// The params fields that differ from the defaults (what the id hashes).
+    pub params_key: Value,
 }
 
 /// A plan expanded: its settings, the (scene, setting) variants and the cells, ordered
@@ -284,6 +292,23 @@ impl Plan {
         Ok(plan)
     }
 
+    /// Checks that the model the learned strategy would load is still the one the plan was
+    /// resolved with (runs need this; merging and listing do not).
+    pub fn check_model(&self) -> Result<()> {
+        let now = crate::models::model_sha256(self.model.as_deref())
+            .with_context(|| format!("reading the model {:?}", self.model))?;
+        ensure!(
+            now == self.model_sha256,
+            "the model {} changed since the plan was resolved (its learned cells would not be \
+             the runs their ids name): resolve the plan again from its TOML into a new folder",
+            self.model
+                .as_deref()
+                .unwrap_or(Path::new(crate::models::DEFAULT_MODEL_PATH))
+                .display()
+        );
+        Ok(())
+    }
+
     /// Checks everything but the overrides' values (which [`Plan::expand`] applies).
     fn check(&self) -> Result<()> {
         ensure!(
@@ -327,17 +352,6 @@ impl Plan {
             );
         }
         self.params.validate().context("params")?;
-        let model_now = crate::models::model_sha256(self.model.as_deref())
-            .with_context(|| format!("reading the model {:?}", self.model))?;
-        ensure!(
-            model_now == self.model_sha256,
-            "the model {} changed since the plan was resolved (its cells would not be the runs \
-             their ids name): resolve the plan again",
-            self.model
-                .as_deref()
-                .unwrap_or(Path::new(crate::models::DEFAULT_MODEL_PATH))
-                .display()
-        );
         for (i, a) in self.grid.iter().enumerate() {
             check_path(&a.path)?;
             ensure!(
@@ -363,6 +377,9 @@ impl Plan {
                 check_path(path)?;
             }
         }
+        for path in self.setting_paths() {
+            self.check_not_overridden(&path)?;
+        }
         self.slurm.check()?;
         let settings = self.settings_count()?;
         let strategies = self.strategies.len().max(1);
@@ -379,6 +396,28 @@ impl Plan {
             strategies
         );
         Ok(())
+    }
+
+    /// Refuses an override of what the plan sets itself (it would be ignored, yet make a new
+    /// id): the seed, the name, and the strategy, budget or rule when the plan gives them.
+    fn check_not_overridden(&self, path: &str) -> Result<()> {
+        let plan_sets = |what: &str| format!("`{path}`: the plan's `{what}` sets it; sweep that");
+        match path {
+            "scene.seed" => bail!("{}", plan_sets("seeds")),
+            "scene.name" | "scene.description" => {
+                bail!("`{path}`: names the scene, not a run parameter")
+            }
+            "scene.protocol.strategy" if !self.strategies.is_empty() => {
+                bail!("{}", plan_sets("strategies"))
+            }
+            "scene.protocol.max_iterations" if self.max_iterations.is_some() => {
+                bail!("{}", plan_sets("max_iterations"))
+            }
+            "scene.protocol.termination" if self.termination.is_some() => {
+                bail!("{}", plan_sets("termination"))
+            }
+            _ => Ok(()),
+        }
     }
 
     fn settings_count(&self) -> Result<usize> {
@@ -440,19 +479,46 @@ impl Plan {
     /// (a setting that repeats another, e.g. a value equal to the default given beside it).
     pub fn expand(&self) -> Result<Expansion> {
         let settings = self.settings()?;
+        // Settings that change the scene each hold a copy of it: bound what that costs.
+        let scene_settings = settings
+            .iter()
+            .filter(|s| s.keys().any(|k| k.starts_with(SCENE_PREFIX)))
+            .count();
         let mut variants = Vec::with_capacity(self.scenes.len() * settings.len());
         for (scene_index, scene) in self.scenes.iter().enumerate() {
+            let base = Arc::new(scene.clone());
+            let base_bytes = serde_json::to_vec(&id_scene(scene))?;
+            ensure!(
+                base_bytes.len().saturating_mul(scene_settings) <= MAX_VARIANT_BYTES,
+                "scene `{}` ({} KiB) changed by {scene_settings} settings: more than {} MiB of \
+                 scene copies; split the plan",
+                scene.name,
+                base_bytes.len() / 1024,
+                MAX_VARIANT_BYTES >> 20
+            );
+            let base_digest = hex(&Sha256::digest(&base_bytes));
             for (si, setting) in settings.iter().enumerate() {
-                let (scene, params) = apply(scene, &self.params, setting).with_context(|| {
+                let (changed, params) = apply(scene, &self.params, setting).with_context(|| {
                     format!("scene `{}` with {}", scene.name, setting_label(setting))
                 })?;
-                let scene_digest = hex(&Sha256::digest(serde_json::to_vec(&scene)?));
+                let (scene, scene_digest) = match changed {
+                    Some(s) => {
+                        let digest = hex(&Sha256::digest(serde_json::to_vec(&id_scene(&s))?));
+                        (Arc::new(s), digest)
+                    }
+                    None => (Arc::clone(&base), base_digest.clone()),
+                };
+                let params_key = non_default(
+                    &serde_json::to_value(&params)?,
+                    &serde_json::to_value(Params::default())?,
+                );
                 variants.push(Variant {
                     scene_index,
                     setting: si,
                     scene,
                     params,
                     scene_digest,
+                    params_key,
                 });
             }
         }
@@ -460,40 +526,47 @@ impl Plan {
         let mut seen: BTreeMap<String, usize> = BTreeMap::new();
         for scene_index in 0..self.scenes.len() {
             for &seed in &self.seeds {
-                let own = [self.scenes[scene_index].protocol.strategy];
-                let strategies: &[PushStrategy] = if self.strategies.is_empty() {
-                    &own
+                // The plan's strategies, each with every setting; else each setting's own
+                // (the scene's, or the one it sets).
+                let runs: Vec<(PushStrategy, usize)> = if self.strategies.is_empty() {
+                    (0..settings.len())
+                        .map(|si| {
+                            let v = &variants[scene_index * settings.len() + si];
+                            (v.scene.protocol.strategy, si)
+                        })
+                        .collect()
                 } else {
-                    &self.strategies
+                    self.strategies
+                        .iter()
+                        .flat_map(|&st| (0..settings.len()).map(move |si| (st, si)))
+                        .collect()
                 };
-                for &strategy in strategies {
-                    for si in 0..settings.len() {
-                        let variant = scene_index * settings.len() + si;
-                        let v = &variants[variant];
-                        let id = self.cell_id(v, strategy, seed)?;
-                        if let Some(&other) = seen.get(&id) {
-                            let o: &Cell = &cells[other];
-                            bail!(
-                                "two cells are the same run (id {id}): scene `{}`, {}, seed {seed}, \
-                                 {} and scene `{}`, {}, seed {}, {}; drop one of the settings",
-                                v.scene.name,
-                                serde_name(&strategy),
-                                setting_label(&settings[si]),
-                                o.scene,
-                                serde_name(&o.strategy),
-                                o.seed,
-                                setting_label(&settings[variants[o.variant].setting])
-                            );
-                        }
-                        seen.insert(id.clone(), cells.len());
-                        cells.push(Cell {
-                            id,
-                            variant,
-                            scene: v.scene.name.clone(),
-                            strategy,
-                            seed,
-                        });
+                for (strategy, si) in runs {
+                    let variant = scene_index * settings.len() + si;
+                    let v = &variants[variant];
+                    let id = self.cell_id(v, strategy, seed)?;
+                    if let Some(&other) = seen.get(&id) {
+                        let o: &Cell = &cells[other];
+                        bail!(
+                            "two cells are the same run (id {id}): scene `{}`, {}, seed {seed}, \
+                             {} and scene `{}`, {}, seed {}, {}; drop one of the settings",
+                            v.scene.name,
+                            serde_name(&strategy),
+                            setting_label(&settings[si]),
+                            o.scene,
+                            serde_name(&o.strategy),
+                            o.seed,
+                            setting_label(&settings[variants[o.variant].setting])
+                        );
                     }
+                    seen.insert(id.clone(), cells.len());
+                    cells.push(Cell {
+                        id,
+                        variant,
+                        scene: v.scene.name.clone(),
+                        strategy,
+                        seed,
+                    });
                 }
             }
         }
@@ -508,8 +581,8 @@ impl Plan {
         #[derive(Serialize)]
         struct Key<'a> {
             format: u32,
-            scene: &'a Scene,
-            params: &'a Params,
+            scene: &'a str,
+            params: &'a Value,
             strategy: PushStrategy,
             seed: u64,
             max_iterations: Option<u32>,
@@ -518,8 +591,8 @@ impl Plan {
         }
         let key = Key {
             format: PLAN_FORMAT,
-            scene: &v.scene,
-            params: &v.params,
+            scene: &v.scene_digest,
+            params: &v.params_key,
             strategy,
             seed,
             max_iterations: self.max_iterations,
@@ -529,6 +602,42 @@ impl Plan {
         };
         let digest = Sha256::digest(serde_json::to_vec(&key)?);
         Ok(hex(&digest)[..ID_HEX_DIGITS].to_string())
+    }
+}
+
+/// The scene as its runs see it: without its description (words) and seed (each run has its
+/// own, from the plan's seeds).
+fn id_scene(scene: &Scene) -> Scene {
+    let mut s = scene.clone();
+    s.description.clear();
+    s.seed = 0;
+    s
+}
+
+/// The leaves of `value` that differ from `default` (`Value::Null` when none does): a run's
+/// params as the plan and its base file set them, so that a field added to the params later,
+/// with its default, does not change any id.
+fn non_default(value: &Value, default: &Value) -> Value {
+    match (value, default) {
+        (Value::Object(v), Value::Object(d)) => {
+            let diff: serde_json::Map<String, Value> = v
+                .iter()
+                .filter_map(|(k, x)| {
+                    let sub = match d.get(k) {
+                        Some(dx) => non_default(x, dx),
+                        None => x.clone(),
+                    };
+                    (!sub.is_null()).then(|| (k.clone(), sub))
+                })
+                .collect();
+            if diff.is_empty() {
+                Value::Null
+            } else {
+                Value::Object(diff)
+            }
+        }
+        (v, d) if v == d => Value::Null,
+        (v, _) => v.clone(),
     }
 }
 
@@ -625,11 +734,12 @@ fn toml_to_json(v: &toml::Value) -> Result<Value> {
     })
 }
 
-/// The scene and params with a setting applied (each through its serde form, so a typo'd
-/// field or a wrong type is refused by the same rules as a scene or params file), validated.
-pub fn apply(scene: &Scene, params: &Params, setting: &Setting) -> Result<(Scene, Params)> {
+/// The params with a setting applied, and the scene when the setting changes it (each
+/// through its serde form, so a typo'd field or a wrong type is refused by the same rules as a
+/// scene or params file), validated.
+pub fn apply(scene: &Scene, params: &Params, setting: &Setting) -> Result<(Option<Scene>, Params)> {
     if setting.is_empty() {
-        return Ok((scene.clone(), params.clone()));
+        return Ok((None, params.clone()));
     }
     let mut scene_value = serde_json::to_value(scene)?;
     let mut params_value = serde_json::to_value(params)?;
@@ -662,9 +772,9 @@ pub fn apply(scene: &Scene, params: &Params, setting: &Setting) -> Result<(Scene
         let s: Scene = serde_json::from_value(scene_value)
             .with_context(|| format!("the scene with {}", describe()))?;
         s.validate(Path::new(&format!("the scene with {}", describe())))?;
-        s
+        Some(s)
     } else {
-        scene.clone()
+        None
     };
     let params = if params_changed {
         let p: Params = serde_json::from_value(params_value)

@@ -20,6 +20,7 @@ use sandservo_controller::shaping::{
     prepare_output_folder, write_atomic,
 };
 use serde::{Deserialize, Serialize};
+use sha2::Digest;
 
 use super::plan::{Cell, Expansion, Plan, Setting};
 use super::shard::Shard;
@@ -42,6 +43,9 @@ pub const FAILED_JSON: &str = "failed.json";
 pub const RUN_DIR: &str = "run";
 /// Held while a process works on the cell.
 pub const LOCK_FILE: &str = ".lock";
+
+/// Whether the "no file locks here" warning was printed.
+static NO_LOCK_WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// `cell.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -73,7 +77,8 @@ pub struct CellResult {
     pub setting: Setting,
     /// The run's figures (as `bench-policies` tabulates them).
     pub row: RunRow,
-    /// The lowest `e_k` of the run.
+    /// The lowest `e_k` of the run (NaN, written `null`, when it has none).
+    #[serde(deserialize_with = "crate::policy_bench::nan_if_null")]
     pub best_error: f64,
     /// Runs of the cell started, this one included.
     pub attempts: u32,
@@ -185,14 +190,36 @@ impl Sweep {
         if change != PlanChange::Same {
             // Shard tasks given the TOML plan may write it at once: each through its own
             // temporary file, so that the rename is the only shared step.
-            let tmp = self
-                .out
-                .join(format!("{PLAN_JSON}.{}.part", std::process::id()));
+            let tmp = self.out.join(format!(
+                "{PLAN_JSON}.{}.{}.{}.part",
+                hostname(),
+                std::process::id(),
+                SystemTime::now()
+                    .duration_since(UNIX_EPOCH)
+                    .map_or(0, |d| d.subsec_nanos())
+            ));
             write_atomic(&tmp, serde_json::to_string_pretty(&self.plan)?.as_bytes())
                 .with_context(|| format!("writing {}", tmp.display()))?;
             std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
         }
         Ok(change)
+    }
+
+    /// Writes the plan as `OUT/plan-DIGEST.json` (DIGEST: 16 hex digits of its SHA-256), once;
+    /// returns its absolute path. A file of that name never changes.
+    pub fn write_frozen_plan(&self) -> Result<PathBuf> {
+        let bytes = serde_json::to_string_pretty(&self.plan)?;
+        let digest = super::plan::hex(&sha2::Sha256::digest(bytes.as_bytes()));
+        let path = std::path::absolute(self.out.join(format!(
+            "plan-{}.json",
+            &digest[..super::plan::ID_HEX_DIGITS]
+        )))
+        .with_context(|| format!("resolving {}", self.out.display()))?;
+        if !path.exists() {
+            write_atomic(&path, bytes.as_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        Ok(path)
     }
 
     /// A cell's folder.
@@ -219,6 +246,11 @@ impl Sweep {
         let shared = self
             .setups
             .take(&(variant.scene_digest.clone(), cell.seed), users);
+        // After a stop request the remaining cells are left untouched (a Slurm task has
+        // KillWait seconds before SIGKILL).
+        if stop.requested().is_some() {
+            return Outcome::Interrupted;
+        }
         let started = Instant::now();
         let dir = self.cell_dir(cell);
         match self.try_cell(cell, shard, &dir, &shared, stop, on_iteration, started) {
@@ -284,6 +316,17 @@ impl Sweep {
         match lock.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => return Ok(Outcome::Busy),
+            // Lustre mounted without `flock`, some FUSE file systems: run unlocked, and say so
+            // once (overlapping submissions could then run a cell twice at once).
+            Err(TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => {
+                if !NO_LOCK_WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                    eprintln!(
+                        "warning: {} does not support file locks ({e}); cells run unlocked: do \
+                         not submit overlapping shards",
+                        self.out.display()
+                    );
+                }
+            }
             Err(TryLockError::Error(e)) => {
                 return Err(e).with_context(|| format!("locking {}", lock_path.display()));
             }
@@ -305,7 +348,7 @@ impl Sweep {
         let host = hostname();
         let experiment_started = Instant::now();
         let experiment = Experiment {
-            scene: variant.scene.clone(),
+            scene: (*variant.scene).clone(),
             params: variant.params.clone(),
             options: RunOptions {
                 strategy: Some(cell.strategy),
@@ -319,38 +362,46 @@ impl Sweep {
             out: run_dir.clone(),
         };
         let checked = experiment.check(stop)?;
-        let (summary, truth, read_back, attempts) =
-            match prepare_output_folder(&run_dir, ExistingOutput::Resume)? {
-                OutputFolder::Finished { .. } => {
-                    let (summary, truth) = report::read_run(&run_dir)?;
-                    (summary, truth, true, earlier_attempts.max(1))
+        // A run that finished but lost its ground truth (killed between the two writes) is
+        // redone: a result without IoU and height errors would stay so for good.
+        let finished = match prepare_output_folder(&run_dir, ExistingOutput::Resume)? {
+            OutputFolder::Finished { .. } => match report::read_run(&run_dir)? {
+                (summary, Some(truth)) => Some((summary, truth)),
+                (_, None) => {
+                    prepare_output_folder(&run_dir, ExistingOutput::Overwrite)?;
+                    None
                 }
-                OutputFolder::Ready => {
-                    if stop.requested().is_some() {
-                        return Ok(Outcome::Interrupted);
-                    }
-                    let attempts = earlier_attempts + 1;
-                    let record = CellRecord {
-                        id: cell.id.clone(),
-                        scene: cell.scene.clone(),
-                        strategy: serde_name(&cell.strategy),
-                        seed: cell.seed,
-                        setting: self.expansion.setting(cell).clone(),
-                        attempts,
-                        shard: shard.to_string(),
-                        host: host.clone(),
-                    };
-                    write_atomic(
-                        &cell_path,
-                        serde_json::to_string_pretty(&record)?.as_bytes(),
-                    )
-                    .with_context(|| format!("writing {}", cell_path.display()))?;
-                    let outcome = checked
-                        .build_shared(stop, Some(shared))?
-                        .run(on_iteration)?;
-                    (outcome.summary, Some(outcome.truth), false, attempts)
+            },
+            OutputFolder::Ready => None,
+        };
+        let (summary, truth, read_back, attempts) = match finished {
+            Some((summary, truth)) => (summary, Some(truth), true, earlier_attempts.max(1)),
+            None => {
+                if stop.requested().is_some() {
+                    return Ok(Outcome::Interrupted);
                 }
-            };
+                let attempts = earlier_attempts + 1;
+                let record = CellRecord {
+                    id: cell.id.clone(),
+                    scene: cell.scene.clone(),
+                    strategy: serde_name(&cell.strategy),
+                    seed: cell.seed,
+                    setting: self.expansion.setting(cell).clone(),
+                    attempts,
+                    shard: shard.to_string(),
+                    host: host.clone(),
+                };
+                write_atomic(
+                    &cell_path,
+                    serde_json::to_string_pretty(&record)?.as_bytes(),
+                )
+                .with_context(|| format!("writing {}", cell_path.display()))?;
+                let outcome = checked
+                    .build_shared(stop, Some(shared))?
+                    .run(on_iteration)?;
+                (outcome.summary, Some(outcome.truth), false, attempts)
+            }
+        };
         if summary.termination.rule == StopRule::Interrupted {
             return Ok(Outcome::Interrupted);
         }

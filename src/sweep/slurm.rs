@@ -10,8 +10,11 @@ use serde::{Deserialize, Serialize};
 use super::plan::{Expansion, Plan};
 use super::shard::Shard;
 
-/// Most array tasks a script asks for (Slurm's default `MaxArraySize` is 1001).
+/// Most array tasks a script asks for (clusters may raise `MaxArraySize` this far).
 pub const MAX_SHARDS: usize = 10_000;
+/// Most array tasks when the plan does not say: Slurm's default `MaxArraySize` is 1001, so a
+/// default script runs on a default cluster.
+pub const DEFAULT_MAX_SHARDS: usize = 1000;
 /// Minutes a run is budgeted before its iterations (settling the sand, making `I*`, loading
 /// the model): the full-size scenes take 15-40 s here, so this is a 1.5x-4x margin.
 pub const SETUP_MINUTES: f64 = 1.0;
@@ -40,6 +43,9 @@ pub struct SlurmSettings {
     pub partition: Option<String>,
     /// Further `#SBATCH` options, as written (`--account=lab`, `--qos=short`).
     pub sbatch_options: Vec<String>,
+    /// Shell lines run before sandservo in each task (`module load opencv`, `export ...`):
+    /// what the cluster's nodes need to find the libraries the binary links.
+    pub setup: Vec<String>,
     /// Cells per task when `shards` is not given.
     pub cells_per_task_default: usize,
 }
@@ -53,6 +59,7 @@ impl Default for SlurmSettings {
             memory_per_run_mb: 1024,
             partition: None,
             sbatch_options: Vec::new(),
+            setup: Vec::new(),
             cells_per_task_default: 8,
         }
     }
@@ -97,6 +104,16 @@ impl SlurmSettings {
         };
         if let Some(p) = &self.partition {
             line_safe("partition", p)?;
+            ensure!(
+                !p.chars().any(char::is_whitespace),
+                "slurm.partition `{p}`: a partition name has no spaces"
+            );
+        }
+        for l in &self.setup {
+            ensure!(
+                !l.chars().any(|c| c.is_control()),
+                "slurm.setup `{l}`: one shell line each, without control characters"
+            );
         }
         for o in &self.sbatch_options {
             line_safe("sbatch_options", o)?;
@@ -123,12 +140,14 @@ pub struct Script {
 }
 
 /// Writes the array script for `plan` (already expanded), whose tasks run `binary` on
-/// `out/plan.json` and write into `out` (both absolute: tasks start elsewhere).
+/// `plan_file` (the resolved plan, which must not change while they run) and write into
+/// `out` (all absolute: tasks start elsewhere).
 pub fn script(
     plan: &Plan,
     expansion: &Expansion,
     shards: Option<usize>,
     binary: &Path,
+    plan_file: &Path,
     out: &Path,
 ) -> Result<Script> {
     let s = &plan.slurm;
@@ -136,20 +155,28 @@ pub fn script(
     ensure!(cells > 0, "the plan has no cell");
     let shards = shards
         .or(s.shards)
-        .unwrap_or_else(|| cells.div_ceil(s.cells_per_task_default))
+        .unwrap_or_else(|| {
+            cells
+                .div_ceil(s.cells_per_task_default)
+                .min(DEFAULT_MAX_SHARDS)
+        })
         .clamp(1, cells);
     ensure!(
         shards <= MAX_SHARDS,
         "{shards} shards: at most {MAX_SHARDS}"
     );
     ensure!(
-        binary.is_absolute() && out.is_absolute(),
+        binary.is_absolute() && out.is_absolute() && plan_file.is_absolute(),
         "the binary and the sweep folder must be absolute paths (the tasks start elsewhere)"
     );
-    let largest_k = plan
-        .scenes
+    // The budgets as run: a setting may change a scene's.
+    let largest_k = expansion
+        .variants
         .iter()
-        .map(|sc| plan.max_iterations.unwrap_or(sc.protocol.max_iterations))
+        .map(|v| {
+            plan.max_iterations
+                .unwrap_or(v.scene.protocol.max_iterations)
+        })
         .max()
         .unwrap_or(1);
     let per_run = s
@@ -180,6 +207,16 @@ pub fn script(
     };
     let out_q = quote(out)?;
     let logs = out.join("logs");
+    // `#SBATCH` lines are not shell: no quoting there, so no spaces, and `%` is Slurm's.
+    ensure!(
+        !logs
+            .to_string_lossy()
+            .chars()
+            .any(|c| c.is_whitespace() || c == '%'),
+        "the sweep folder {} holds a space or a `%`, which an #SBATCH --output line cannot \
+         carry: choose another",
+        out.display()
+    );
     let mut text = String::new();
     text.push_str("#!/bin/bash\n");
     text.push_str(&format!(
@@ -210,8 +247,13 @@ pub fn script(
     for o in &s.sbatch_options {
         text.push_str(&format!("#SBATCH {o}\n"));
     }
+    text.push_str("set -euo pipefail\n");
+    for l in &s.setup {
+        text.push_str(l);
+        text.push('\n');
+    }
     text.push_str(&format!(
-        "set -euo pipefail\n\
+        "\
          # The shard count is fixed here: a resubmitted subset (sbatch --array=2 ...) has a\n\
          # smaller SLURM_ARRAY_TASK_COUNT but must run the same slices.\n\
          shards={shards}\n\
@@ -221,7 +263,7 @@ pub fn script(
          fi\n\
          exec {} sweep {} --out {out_q} --shard \"$task/$shards\" --jobs \"${{SLURM_CPUS_PER_TASK:-1}}\"\n",
         quote(binary)?,
-        quote(&out.join("plan.json"))?,
+        quote(plan_file)?,
     ));
     Ok(Script {
         text,

@@ -45,9 +45,13 @@ pub(crate) struct Gpu {
 /// Opens a device on the adapter `choice` asks for.
 pub(crate) fn open(choice: AdapterChoice) -> Result<Gpu, RenderError> {
     // The instance honours wgpu's own variables too (WGPU_BACKEND, WGPU_ADAPTER_NAME, ...).
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all());
+    // Vulkan (lavapipe without a GPU), Metal or DX12 unless WGPU_BACKEND asks for GL: probing
+    // GL loads libglvnd's EGL, whose per-thread state freed at thread exit raced the process's
+    // exit handlers in multi-run commands ("double free or corruption" aborts at exit).
+    let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    descriptor.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
+    let backends = descriptor.backends;
+    let instance = wgpu::Instance::new(descriptor);
     let force_fallback_adapter = choice == AdapterChoice::CpuFallback;
     // No surface: we render off-screen only, so any adapter that can render will do.
     let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
