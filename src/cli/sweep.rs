@@ -17,7 +17,8 @@ const AFTER_HELP: &str = "\
 A plan (TOML) names scenes, strategies, seeds and a [grid] (every combination) and/or
 [[cases]] (a list) of overrides: any field of the params file (`roi.padding_px`,
 `termination.relaxed_max_increase`) or of the scene under `scene.` (`scene.protocol.alpha`).
-Every combination is one run in OUT/cells/ID/ (ID: a hash of everything the run depends on).
+Every combination is one run in OUT/cells/ID/ (ID: a hash of the run as the plan describes
+it: scene and params with the overrides, strategy, seed, budget, rule, model).
 Finished cells are skipped, interrupted ones redone: rerun the same command to resume.
 The resolved plan (scenes and params inlined) is kept as OUT/plan.json.
 
