@@ -154,6 +154,16 @@ pub struct SimConfig {
     pub all_dynamic: bool,
     /// Seconds the sand is left to settle after the initial sand is built.
     pub settle_time_s: f64,
+    /// Linear damping of every grain while a fresh cohesive bed consolidates, 1/s (0: off,
+    /// the default material's setting). The bed is rained from a loose lattice whose grains
+    /// lie inside each other's bridge reach, so cohesion snaps them together at tens of g;
+    /// undamped, a strong cohesion (Bond 16) flings grains over the sandbox wall. Damped,
+    /// they creep together and the bed consolidates with its bridges formed. Used by
+    /// [`candidate_kinetic_sand`]; dry sand is never damped (it would come to rest jammed).
+    pub consolidation_damping_per_s: f64,
+    /// How long a fresh bed consolidates under that damping before its first settling,
+    /// simulated seconds (once per world; a restored snapshot counts as consolidated).
+    pub consolidation_s: f64,
 }
 
 impl Default for SimConfig {
@@ -173,6 +183,8 @@ impl Default for SimConfig {
             settle_speed_m_per_s: 0.005,
             all_dynamic: false,
             settle_time_s: 1.0,
+            consolidation_damping_per_s: 0.0,
+            consolidation_s: 1.5,
         }
     }
 }
@@ -216,6 +228,46 @@ impl SimConfig {
         if !(self.settle_time_s.is_finite() && self.settle_time_s >= 0.0) {
             return Err(invalid("sim.settle_time_s", "must be finite and >= 0"));
         }
+        for (f, v) in [
+            (
+                "sim.consolidation_damping_per_s",
+                self.consolidation_damping_per_s,
+            ),
+            ("sim.consolidation_s", self.consolidation_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(f, format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        if self.consolidation_s > 60.0 {
+            return Err(invalid(
+                "sim.consolidation_s",
+                format!("{} s is too long (max 60 s)", self.consolidation_s),
+            ));
+        }
         Ok(())
     }
+}
+
+/// Issue 11's candidate kinetic sand, measured but not the default: Bond number 16 (twice the
+/// default cohesion); contacts at 480 Hz with 6 solver iterations (the resting overlap grows
+/// with the cohesion and falls with the square of the frequency: 360 Hz x sqrt(17 / 9) is
+/// 495 Hz); and the fresh bed consolidated for 1.5 s under a damping of 100/s. Its pushed
+/// strips stand: two 6 cm pushes a tool width apart leave 6.3 % of their footprints covered,
+/// where the default material leaves 19.5 % (`sand_physics`). Adopting it as the default
+/// changes what every push does (the letters' scripted pushes move the contour further and
+/// would need their depths calibrated again), so it lives here, in one place, until then.
+pub fn candidate_kinetic_sand() -> (MaterialSpec, SimConfig) {
+    (
+        MaterialSpec {
+            bond_number: 16.0,
+            ..MaterialSpec::default()
+        },
+        SimConfig {
+            contact_natural_frequency_hz: 480.0,
+            solver_iterations: 6,
+            consolidation_damping_per_s: 100.0,
+            ..SimConfig::default()
+        },
+    )
 }

@@ -135,6 +135,36 @@ fn bad_configurations_are_errors() {
         ..SimConfig::default()
     };
     assert!(bad_dt.validate().is_err());
+    for (field, config) in [
+        (
+            "sim.consolidation_damping_per_s",
+            SimConfig {
+                consolidation_damping_per_s: -1.0,
+                ..SimConfig::default()
+            },
+        ),
+        (
+            "sim.consolidation_s",
+            SimConfig {
+                consolidation_s: f64::INFINITY,
+                ..SimConfig::default()
+            },
+        ),
+        (
+            "sim.consolidation_s",
+            SimConfig {
+                consolidation_s: 3600.0,
+                ..SimConfig::default()
+            },
+        ),
+    ] {
+        let err = config.validate().expect_err(field);
+        assert!(err.to_string().contains(field), "{field}: {err}");
+    }
+    let (_, candidate) = sandservo_sim::material::candidate_kinetic_sand();
+    candidate
+        .validate()
+        .expect("the candidate's settings are valid");
 }
 
 #[test]

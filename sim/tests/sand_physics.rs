@@ -4,6 +4,7 @@
 //! tunnels through the floor, walls or tool.
 
 use sandservo_scenes::{InitialSand, MaterialSpec, Pile, RegionM, ScriptedAction};
+use sandservo_sim::material::candidate_kinetic_sand;
 use sandservo_sim::script::{ScriptParams, move_to, run_action};
 use sandservo_sim::{
     SandMaterial, SandWorld, SandboxView, SimConfig, ToolCommand, ToolShape, init,
@@ -50,7 +51,19 @@ fn world_seeded(
         cohesion,
         ..MaterialSpec::default()
     };
-    let material = SandMaterial::from_spec(&spec).expect("valid material");
+    world_of(initial, box_m, &spec, config, nudge_m, seed)
+}
+
+/// A settled world of the material `spec` (see [`world_nudged`]).
+fn world_of(
+    initial: &InitialSand,
+    box_m: [f64; 2],
+    spec: &MaterialSpec,
+    config: SimConfig,
+    nudge_m: f64,
+    seed: u64,
+) -> SandWorld {
+    let material = SandMaterial::from_spec(spec).expect("valid material");
     let mut centers = init::grain_centers(initial, material.grain_radius_m, box_m, seed);
     centers[0][0] += nudge_m;
     let sandbox = SandboxView {
@@ -473,9 +486,9 @@ fn the_window_is_shallow_behind_a_travelling_tool_and_around_a_still_or_rising_o
     assert!(travel_shallow < travel_full, "and less behind it");
 }
 
-/// A settled bed 20 cm deep (along `-x`) and 14 cm wide with a straight contour at `x = 0`,
-/// in a 42 x 18 cm box, from the packing seed `seed`.
-fn long_bed_world(seed: u64) -> SandWorld {
+/// A settled bed of `spec` under `config`, 20 cm deep (along `-x`) and 14 cm wide with a
+/// straight contour at `x = 0`, in a 42 x 18 cm box, from the packing seed `seed`.
+fn long_bed_world_of(spec: &MaterialSpec, config: SimConfig, seed: u64) -> SandWorld {
     let initial = InitialSand::FlatBed {
         region: RegionM {
             x_m: [-0.2, 0.0],
@@ -483,14 +496,7 @@ fn long_bed_world(seed: u64) -> SandWorld {
         },
         height_m: 0.024,
     };
-    world_seeded(
-        &initial,
-        [0.42, 0.18],
-        true,
-        SimConfig::default(),
-        0.0,
-        seed,
-    )
+    world_of(&initial, [0.42, 0.18], spec, config, 0.0, seed)
 }
 
 /// The fraction of heightmap cells (2 mm) inside `x_m` x `y_m` whose sand is higher than
@@ -512,26 +518,20 @@ fn covered_fraction(w: &SandWorld, x_m: [f64; 2], y_m: [f64; 2], min_height_m: f
     covered as f64 / cells.max(1) as f64
 }
 
-#[test]
-fn a_six_cm_push_leaves_a_clean_notch_with_walls_at_its_sides() {
-    // Over three packings (a push is chaotic): the tool's swept footprint is at most 10 %
-    // covered, the sand one grain diameter beside it still stands (the walls are within a
-    // diameter of the footprint's sides), the pushed sand is piled ahead of the tool, and no
-    // grain is lost.
+/// A 6 cm push into a straight contour on three packings of `spec` under `config` (a push is
+/// chaotic): the means of the fraction of the tool's swept footprint that is covered, of the
+/// sand one grain diameter beside it still standing, and of the height above the bed piled
+/// ahead of the tool, m; no grain is lost.
+fn single_push_outcome(what: &str, spec: &MaterialSpec, config: &SimConfig) -> (f64, f64, f64) {
     let half = ToolShape::default().tip_half_extents_m;
     let (mut footprint, mut walls, mut ahead) = (0.0, 0.0, 0.0);
     let seeds = [11u64, 12, 13];
     for &seed in &seeds {
-        let mut w = long_bed_world(seed);
+        let mut w = long_bed_world_of(spec, config.clone(), seed);
         let d = 2.0 * w.material().grain_radius_m;
         let bed = w.heightmap(0.002).mean_in([-0.15, -0.12], [-0.05, 0.05]);
         let depth = 0.06;
-        let end_x = -depth + half[0];
-        move_to(&mut w, [0.03, 0.0, 0.07], 0.05, 0.05, 10.0).expect("travel");
-        move_to(&mut w, [0.03, 0.0, 0.002], 0.05, 0.05, 10.0).expect("descend");
-        move_to(&mut w, [end_x, 0.0, 0.002], 0.05, 0.05, 30.0).expect("push");
-        move_to(&mut w, [end_x, 0.0, 0.07], 0.05, 0.05, 10.0).expect("lift");
-        w.settle_local(2.0);
+        push_six_cm_at(&mut w, 0.0);
         let x = [-depth + 0.002, -0.002];
         let f = covered_fraction(&w, x, [-half[1] + 0.001, half[1] - 0.001], 0.003);
         let wall = 0.5
@@ -541,8 +541,8 @@ fn a_six_cm_push_leaves_a_clean_notch_with_walls_at_its_sides() {
             .heightmap(0.002)
             .mean_in([-depth - 0.02, -depth], [-half[1], half[1]]);
         eprintln!(
-            "6 cm push, packing {seed}: footprint {:.1} % covered, walls {:.0} % standing, \
-             {:.1} mm piled ahead (bed {:.1} mm)",
+            "6 cm push, {what}, packing {seed}: footprint {:.1} % covered, walls {:.0} % \
+             standing, {:.1} mm piled ahead (bed {:.1} mm)",
             100.0 * f,
             100.0 * wall,
             pile * 1e3,
@@ -554,12 +554,25 @@ fn a_six_cm_push_leaves_a_clean_notch_with_walls_at_its_sides() {
         assert_no_grain_lost(&w);
     }
     eprintln!(
-        "6 cm push, mean of {} packings: footprint {:.1} % covered (target <= 10 %), walls \
-         {:.0} % standing, {:.1} mm above the bed ahead",
+        "6 cm push, {what}, mean of {} packings: footprint {:.1} % covered (target <= 10 %), \
+         walls {:.0} % standing, {:.1} mm above the bed ahead",
         seeds.len(),
         100.0 * footprint,
         100.0 * walls,
         ahead * 1e3
+    );
+    (footprint, walls, ahead)
+}
+
+#[test]
+fn a_six_cm_push_leaves_a_clean_notch_with_walls_at_its_sides() {
+    // The tool's swept footprint is at most 10 % covered, the sand one grain diameter beside
+    // it still stands (the walls are within a diameter of the footprint's sides), the pushed
+    // sand is piled ahead of the tool, and no grain is lost.
+    let (footprint, walls, ahead) = single_push_outcome(
+        "default material",
+        &MaterialSpec::default(),
+        &SimConfig::default(),
     );
     assert!(
         footprint <= 0.10,
@@ -598,15 +611,10 @@ fn strip_profile(w: &SandWorld, x_m: [f64; 2], y_m: [f64; 2], min_height_m: f64)
     s
 }
 
-/// Issue 11's target, not met by the model (README "Pushes"): the second push's strip gives
-/// way sideways into the first channel (19.5 % of the union covered, mean of three packings;
-/// only a Bond number of about 16 with stiffer contacts gets under 10 %, at the price of grains
-/// flung out during settling). Run with `cargo test --release -- --ignored`.
-#[test]
-#[ignore = "issue 11 target not met: two adjacent pushes leave ~19.5 % covered (target 10 %)"]
-fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
-    // Two 6 cm pushes whose footprints abut at y = 0 (the tool is 20 mm wide): the union of
-    // the footprints is at most 10 % covered over three packings (no ridge between them).
+/// Two 6 cm pushes whose footprints abut at `y = 0` (the tool is 20 mm wide) on three
+/// packings of `spec` under `config`: the mean fraction of the union of the footprints that
+/// is covered, printed with each packing's channels and strips (`what` names the material).
+fn two_push_union_covered(what: &str, spec: &MaterialSpec, config: &SimConfig) -> f64 {
     let half = ToolShape::default().tip_half_extents_m;
     let depth = 0.06;
     let x = [-depth + 0.002, -0.002];
@@ -614,7 +622,7 @@ fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
     let seeds = [11u64, 12, 13];
     let mut mean = 0.0;
     for &seed in &seeds {
-        let mut w = long_bed_world(seed);
+        let mut w = long_bed_world_of(spec, config.clone(), seed);
         push_six_cm_at(&mut w, -half[1]);
         let first = covered_fraction(&w, x, [-2.0 * half[1] + 0.001, -0.001], 0.003);
         push_six_cm_at(&mut w, half[1]);
@@ -622,8 +630,8 @@ fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
         let f2 = covered_fraction(&w, x, [0.001, 2.0 * half[1] - 0.001], 0.003);
         let f = covered_fraction(&w, x, union_y, 0.003);
         eprintln!(
-            "two pushes, packing {seed}: union {:.1} % covered (channel 1 {:.1} % after its \
-             push, {:.1} % after the second; channel 2 {:.1} %)",
+            "two pushes, {what}, packing {seed}: union {:.1} % covered (channel 1 {:.1} % after \
+             its push, {:.1} % after the second; channel 2 {:.1} %)",
             100.0 * f,
             100.0 * first,
             100.0 * f1,
@@ -637,9 +645,46 @@ fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
         assert_no_grain_lost(&w);
     }
     eprintln!(
-        "two pushes, mean of {} packings: union {:.1} % covered (target <= 10 %)",
+        "two pushes, {what}, mean of {} packings: union {:.1} % covered (target <= 10 %)",
         seeds.len(),
         100.0 * mean
     );
+    mean
+}
+
+/// Issue 11's target, not met by the default material (README "The simulator in numbers"):
+/// the second push's strip gives way sideways into the first channel (19.5 % of the union
+/// covered, mean of three packings). [`candidate_kinetic_sand`] meets it (the next test).
+/// Run with `cargo test --release -- --ignored`.
+#[test]
+#[ignore = "issue 11 target not met by the default material: two adjacent pushes leave ~19.5 % covered (target 10 %)"]
+fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
+    let mean = two_push_union_covered(
+        "default material",
+        &MaterialSpec::default(),
+        &SimConfig::default(),
+    );
     assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
+}
+
+#[test]
+fn the_candidate_material_leaves_no_ridge_between_two_pushes_and_clean_single_notches() {
+    // Issue 11's candidate (twice the cohesion, stiffer contacts, a damped consolidation of
+    // the fresh bed): two adjacent pushes leave at most 10 % of their footprints covered, a
+    // single 6 cm push at most 10 % with its walls standing, and the bed flings no grain out
+    // of the box while it consolidates (undamped, this cohesion loses grains over the wall).
+    let (spec, config) = candidate_kinetic_sand();
+    let mean = two_push_union_covered("candidate", &spec, &config);
+    assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
+    let (footprint, walls, _) = single_push_outcome("candidate", &spec, &config);
+    assert!(
+        footprint <= 0.10,
+        "single push: footprint {:.1} % covered",
+        100.0 * footprint
+    );
+    assert!(
+        walls >= 0.8,
+        "single push: walls {:.0} % standing",
+        100.0 * walls
+    );
 }

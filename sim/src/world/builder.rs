@@ -228,6 +228,7 @@ impl WorldBuilder {
             time_s: 0.0,
             grid: NeighbourGrid::default(),
             grid_stale: true,
+            consolidated: false,
             stats: WorldStats::default(),
         };
         world.set_config(config)?;

@@ -72,6 +72,8 @@ pub struct SandWorld {
     grid: NeighbourGrid,
     /// Whether a grain moved since the grid was built (steps without physics reuse it).
     grid_stale: bool,
+    /// Whether the bed has had its damped consolidation ([`SimConfig::consolidation_s`]).
+    consolidated: bool,
     stats: WorldStats,
 }
 
@@ -357,9 +359,13 @@ impl SandWorld {
         let start = self.time_s;
         let saved = self.config.all_dynamic;
         self.config.all_dynamic = true;
-        while self.time_s - start < max_s {
+        if !self.consolidated {
+            self.consolidate();
+        }
+        let start_undamped = self.time_s;
+        while self.time_s - start_undamped < max_s {
             self.step();
-            if self.time_s - start >= min_s && self.is_settled() {
+            if self.time_s - start_undamped >= min_s && self.is_settled() {
                 break;
             }
         }
@@ -370,6 +376,32 @@ impl SandWorld {
             }
         }
         Ok(self.time_s - start)
+    }
+
+    /// The fresh bed's damped consolidation (every grain dynamic; see
+    /// [`SimConfig::consolidation_damping_per_s`]); grains are undamped afterwards. Only
+    /// cohesive sand: without bridges nothing snaps, and damped dry grains come to rest
+    /// jammed (a dry 4 cm cut wall then slumps 3.3 mm instead of 15 mm).
+    fn consolidate(&mut self) {
+        self.consolidated = true;
+        let damping = self.config.consolidation_damping_per_s as Real;
+        if !self.material.cohesion || damping <= 0.0 || self.config.consolidation_s <= 0.0 {
+            return;
+        }
+        self.set_grain_damping(damping);
+        let start = self.time_s;
+        while self.time_s - start < self.config.consolidation_s {
+            self.step();
+        }
+        self.set_grain_damping(0.0);
+    }
+
+    fn set_grain_damping(&mut self, damping_per_s: Real) {
+        for i in 0..self.grains.len() {
+            if let Some(b) = self.physics.bodies.get_mut(self.grains.body(i)) {
+                b.set_linear_damping(damping_per_s);
+            }
+        }
     }
 
     /// With the tool still, steps until the dynamic grains have come to rest and been frozen by

@@ -128,6 +128,8 @@ impl SandWorld {
         self.time_s = data.time_s;
         self.stats = data.stats;
         self.grid_stale = true;
+        // A snapshot is of a world that already lives: its bed is not consolidated again.
+        self.consolidated = true;
         for i in 0..self.grains.len() {
             if let Some(b) = self.physics.bodies.get(self.grains.body(i)) {
                 let t = b.translation();
