@@ -381,12 +381,29 @@ fn mean_heightmap(maps: &[sandservo_sim::Heightmap]) -> sandservo_sim::Heightmap
 /// with every grain dynamic, over five initial states nudged by 0 to 4 um (printed with
 /// the single-run difference and the chaos floor).
 fn window_vs_all_dynamic_m(what: &str, initial: &InitialSand, action: &ScriptedAction) -> f64 {
+    window_vs_all_dynamic_of_m(
+        what,
+        &MaterialSpec::default(),
+        &SimConfig::default(),
+        initial,
+        action,
+    )
+}
+
+/// [`window_vs_all_dynamic_m`] for the material `spec` under `config`.
+fn window_vs_all_dynamic_of_m(
+    what: &str,
+    spec: &MaterialSpec,
+    config: &SimConfig,
+    initial: &InitialSand,
+    action: &ScriptedAction,
+) -> f64 {
     let run = |all_dynamic: bool, nudge_m: f64| {
         let config = SimConfig {
             all_dynamic,
-            ..SimConfig::default()
+            ..config.clone()
         };
-        let mut w = world_nudged(initial, BOX, true, config, nudge_m);
+        let mut w = world_of(initial, BOX, spec, config, nudge_m, 11);
         run_action(&mut w, action, &params()).expect("action runs");
         assert_no_grain_lost(&w);
         w.heightmap(0.002)
@@ -687,4 +704,18 @@ fn the_candidate_material_leaves_no_ridge_between_two_pushes_and_clean_single_no
         "single push: walls {:.0} % standing",
         100.0 * walls
     );
+}
+
+#[test]
+fn the_activity_window_agrees_with_all_dynamic_physics_on_the_candidate_material() {
+    // As for the default material; the candidate's 6 cm window is what makes it hold (the
+    // stronger sand carries a push's compression further than 4 cm).
+    let (spec, config) = candidate_kinetic_sand();
+    let push = ScriptedAction::Push {
+        from_m: [0.04, 0.01],
+        to_m: [-0.03, 0.01],
+        yaw_rad: 0.0,
+    };
+    let rms = window_vs_all_dynamic_of_m("push, candidate", &spec, &config, &bed(0.02), &push);
+    assert!(rms < 0.002, "RMS {rms} m");
 }

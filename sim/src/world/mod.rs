@@ -344,7 +344,9 @@ impl SandWorld {
 
     /// Lets the sand come to rest with the tool stopped: every grain dynamic, at least
     /// `min_s` and at most `max_s` simulated seconds, then (activity window on) freezes all.
-    /// Returns the simulated time spent.
+    /// A fresh world's first settling is preceded by its damped consolidation
+    /// ([`SimConfig::consolidation_s`], when enabled), which the bounds do not count.
+    /// Returns the simulated time spent, consolidation included.
     pub fn settle(&mut self, min_s: f64, max_s: f64) -> Result<f64, SimError> {
         if !(min_s.is_finite() && max_s.is_finite() && min_s >= 0.0 && max_s >= min_s) {
             return Err(invalid(
