@@ -252,14 +252,12 @@ impl SimConfig {
 /// Issue 11's candidate kinetic sand, measured but not the default: Bond number 16 (twice the
 /// default cohesion); contacts at 480 Hz with 6 solver iterations (the resting overlap grows
 /// with the cohesion and falls with the square of the frequency: 360 Hz x sqrt(17 / 9) is
-/// 495 Hz); the fresh bed consolidated for 1.5 s under a damping of 100/s; and an activity
-/// window of 6 cm (the stronger sand carries a push's compression further: at 4 cm the
-/// window-vs-all-dynamic push differs by 3.05 mm, at 5 cm 2.09 mm, at 6 cm 1.73 mm). Its
-/// pushed strips stand: two 6 cm pushes a tool width apart leave 6.3 % of their footprints
-/// covered, where the default material leaves 19.5 % (`sand_physics`). Adopting it as the
-/// default changes what every push does (the letters' scripted pushes move the contour
-/// further and would need their depths calibrated again), so it lives here, in one place,
-/// until then.
+/// 495 Hz); the fresh bed consolidated for 1.5 s under a damping of 100/s; and a 6 cm
+/// activity window (the stronger sand carries a push's compression further than 4 cm). Its
+/// pushed strips stand where the default material's give way (`sand_physics`; figures in the
+/// README's "The simulator in numbers"). Adopting it as the default changes what every push
+/// does (the letters' scripted pushes move the contour further and would need their depths
+/// calibrated again), so it lives here, in one place, until then.
 pub fn candidate_kinetic_sand() -> (MaterialSpec, SimConfig) {
     (
         MaterialSpec {
