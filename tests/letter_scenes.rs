@@ -1,7 +1,8 @@
 //! The paper's letters as scenes (`scenes/letters/`, candidates not yet built in): the desired
 //! image of each, made by scripted overlapping pushes on a flat bed with a straight contour
 //! (no sand added or removed), matches the real letter's contour within a mean |du| of 15 px,
-//! and the real C profile below is what `ref_C.png` shows.
+//! the real C profile below is what `ref_C.png` shows, and the letters calibrated on the
+//! candidate material (`scenes/letters/candidate/`) are the same scenes with other pushes.
 
 use sandservo::controller::metrics::sand_profile_px;
 use sandservo::scenes::{Scene, real_data};
@@ -90,5 +91,38 @@ fn letter_scenes_match_the_real_letters() {
             du <= MAX_MEAN_DU_PX,
             "{test}: {name}: mean |du| {du:.1} px > {MAX_MEAN_DU_PX} px"
         );
+    }
+}
+
+#[test]
+fn the_candidate_materials_letters_load_and_share_the_letters_set_up() {
+    // `scenes/letters/candidate/` holds the letters calibrated on the candidate material
+    // (README "The simulator in numbers"): valid scenes whose sand, box, camera, workspace,
+    // material and protocol are the calibrated letters' own, only the pushes differing.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/letters");
+    for name in ["push_c_letter", "push_e_letter", "push_sigma_letter"] {
+        let load = |path: std::path::PathBuf| {
+            Scene::load(&path.to_string_lossy()).unwrap_or_else(|e| panic!("{name}: {e}"))
+        };
+        let letter = load(dir.join(format!("{name}.toml")));
+        let candidate = load(dir.join(format!("candidate/{name}.toml")));
+        assert_eq!(candidate.name, format!("{name}_candidate"));
+        assert_ne!(
+            candidate.target, letter.target,
+            "{name}: recalibrated pushes"
+        );
+        let set_up = |s: &Scene| {
+            (
+                s.seed,
+                s.sandbox.clone(),
+                s.camera.clone(),
+                s.material.clone(),
+                s.initial.clone(),
+                s.robot.clone(),
+                s.workspace_px.clone(),
+                s.protocol.clone(),
+            )
+        };
+        assert_eq!(set_up(&candidate), set_up(&letter), "{name}: same set-up");
     }
 }
