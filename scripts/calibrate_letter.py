@@ -12,9 +12,12 @@ does), and move each lane's end by 0.8 of the error at its row. A push is chaoti
 numbers move by a few px and a few hundredths of roughness between rounds and between seeds:
 check the result with other seeds (`--seed`) before adopting it.
 
-Usage: scripts/calibrate_letter.py LETTER ROUNDS [--spacing-mm 6] [--seed S] [--state FILE]
-  LETTER: push_c_letter | push_e_letter | push_sigma_letter
-Writes OUT_DIR/LETTER.toml (a copy of scenes/letters/LETTER.toml with the new actions) and
+Usage: scripts/calibrate_letter.py LETTER ROUNDS [--spacing-mm 6] [--seed S]
+                                   [--keep-lanes] [--state FILE]
+  --keep-lanes: keep the rows of the scene's own pushes (the E's slot pushes, placed so that
+  the 2 cm tool stays inside the slots) and calibrate only where they end.
+  LETTER: push_c | push_e | push_sigma
+Writes OUT_DIR/LETTER.toml (a copy of scenes/scenes/LETTER.toml with the new actions) and
 OUT_DIR/LETTER_desired.png each round (OUT_DIR: --out, default /tmp/calibrate-letter).
 """
 import argparse, json, os, re, subprocess, sys, tomllib
@@ -50,21 +53,32 @@ def profile_and_roughness(path, rows):
     return prof, perimeter(blob) / perimeter(smooth)
 
 
+def lane(i, y, target_u, corr):
+    """A horizontal push at y ending where the letter is deepest under the tool's face,
+    moved by the lane's correction: (index, row, start, end), or None where the letter is
+    less than 4 px inside the initial contour."""
+    v = V_CENTRE - y / M_PER_PX
+    lo, hi = int(max(0, v - 10)), int(min(len(target_u) - 1, v + 10))
+    u = float(np.min(target_u[lo:hi + 1]))
+    if U_INITIAL - u < 4:
+        return None
+    x_end = (u - U_CENTRE) * M_PER_PX + TOOL_HALF_X_M - corr.get(str(i), 0.0)
+    return (i, v, [START_X_M, y], [x_end, y])
+
+
 def lanes(target_u, spacing_m, corr):
-    """Horizontal pushes every spacing_m along y: (index, row, start, end)."""
+    """Horizontal pushes every spacing_m along y."""
     y_top = V_CENTRE * M_PER_PX
     n = int(2 * y_top / spacing_m)
-    out = []
-    for i in range(n + 1):
-        y = y_top - i * spacing_m
-        v = V_CENTRE - y / M_PER_PX
-        lo, hi = int(max(0, v - 10)), int(min(len(target_u) - 1, v + 10))
-        u = float(np.min(target_u[lo:hi + 1]))
-        if U_INITIAL - u < 4:
-            continue
-        x_end = (u - U_CENTRE) * M_PER_PX + TOOL_HALF_X_M - corr.get(str(i), 0.0)
-        out.append((i, v, [START_X_M, y], [x_end, y]))
-    return out
+    out = [lane(i, y_top - i * spacing_m, target_u, corr) for i in range(n + 1)]
+    return [p for p in out if p is not None]
+
+
+def scene_lanes(src, target_u, corr):
+    """The scene's own horizontal pushes (their rows kept, their ends calibrated)."""
+    ys = [float(y) for y in re.findall(r'from_m = \[[-0-9.]+, ([-0-9.]+)\]', src)]
+    out = [lane(i, y, target_u, corr) for i, y in enumerate(ys)]
+    return [p for p in out if p is not None]
 
 
 def main():
@@ -73,6 +87,8 @@ def main():
     ap.add_argument("rounds", type=int)
     ap.add_argument("--spacing-mm", type=float, default=6.0)
     ap.add_argument("--seed", type=int)
+    ap.add_argument("--keep-lanes", action="store_true",
+                    help="calibrate the scene's own pushes (their rows), not a lane grid")
     ap.add_argument("--state", help="JSON file of the lane corrections (kept between runs)")
     ap.add_argument("--out", default="/tmp/calibrate-letter")
     ap.add_argument("--bin", default=os.path.join(
@@ -85,9 +101,10 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     state = a.state or os.path.join(a.out, f"{a.letter}_state.json")
     corr = json.load(open(state)) if os.path.exists(state) else {}
-    src = open(os.path.join(ROOT, f"scenes/letters/{a.letter}.toml")).read()
+    src = open(os.path.join(ROOT, f"scenes/scenes/{a.letter}.toml")).read()
     for r in range(a.rounds):
-        pushes = lanes(target, a.spacing_mm / 1000, corr)
+        pushes = (scene_lanes(src, target, corr) if a.keep_lanes
+                  else lanes(target, a.spacing_mm / 1000, corr))
         actions = "\n".join(
             f'  {{ kind = "push", from_m = [{s[0]:.4f}, {s[1]:.4f}], '
             f'to_m = [{e[0]:.4f}, {e[1]:.4f}] }},' for _, _, s, e in pushes)

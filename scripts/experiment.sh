@@ -7,9 +7,9 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source scripts/setup.sh
 cargo build --release --locked --bin sandservo
 bin="$CARGO_TARGET_DIR/release/sandservo"
-out="${1:-runs/push_c_letter}"
+out="${1:-runs/push_c}"
 # The script's own report folder: a rerun replaces the earlier run whole (never mixes them).
-"$bin" run scenes/letters/push_c_letter.toml --out "$out" --overwrite
+"$bin" run push_c --out "$out" --overwrite
 echo
 echo "report: $out/report.html (open it: the image strip, e_k and the ground truth against k),"
 echo "        $out/summary.json (e_k, actions, termination), $out/truth.json (ground truth),"

@@ -23,7 +23,7 @@ run_cell() {
   if [ "$phase" = before ]; then
     extra=(--collect "$out/collected/$letter-s$seed")
   fi
-  "$bin" run "scenes/letters/push_${letter}_letter.toml" --strategy learned --seed "$seed" \
+  "$bin" run "push_${letter}" --strategy learned --seed "$seed" \
     --model "$model" --out "$out/$phase/$letter-s$seed" --overwrite "${extra[@]}" \
     > "$out/$phase-$letter-s$seed.log" 2>&1 || true  # an aborted run is a result too
 }

@@ -98,19 +98,35 @@ pub struct ErrorScale {
 /// targets) the desired state replayed on the `seed` packing with the script shifted by
 /// [`REPLAY_SHIFT_M`].
 pub fn render_scene(scene: &Scene, seed: u64, other_seed: u64) -> Result<SceneRenders> {
-    let prepare = |seed: u64| prepare_scene(scene, seed);
-    let mut first = prepare(seed)?;
+    // The three builds are independent (each a settled bed and a scripted `I*`, ~1 min on a
+    // full-size letter): one thread each.
+    let replay_scene = shifted(scene, REPLAY_SHIFT_M);
+    let (first, second, replay) = std::thread::scope(|s| {
+        let second = s.spawn(|| prepare_scene(scene, other_seed));
+        // Its own sensor noise: with the same draw as `I*` the two images would share their
+        // noise and look nearer than any two photographs can be.
+        let replay = s.spawn(|| {
+            replay_scene
+                .as_ref()
+                .map(|r| prepare_scene_with_noise(r, seed, other_seed))
+                .transpose()
+        });
+        let first = prepare_scene(scene, seed);
+        let join = |what: &str| anyhow::anyhow!("the {what} build panicked");
+        (
+            first,
+            second.join().map_err(|_| join("second seed's")),
+            replay.join().map_err(|_| join("replay's")),
+        )
+    });
+    let (mut first, second, replay) = (first?, second??, replay??);
     let view = first.world.view();
     let initial = first.renderer.render_colour(&view)?;
     let initial_again = first.renderer.render_colour(&view)?;
     let desired = first.desired.clone();
     drop(view);
-    let second = prepare(other_seed)?;
-    let (desired_replayed, desired_replayed_iou) = match shifted(scene, REPLAY_SHIFT_M) {
-        Some(replay_scene) => {
-            // Its own sensor noise: with the same draw as `I*` the two images would share
-            // their noise and look nearer than any two photographs can be.
-            let replay = prepare_scene_with_noise(&replay_scene, seed, other_seed)?;
+    let (desired_replayed, desired_replayed_iou) = match replay {
+        Some(replay) => {
             let iou = match (&first.desired_heightmap, &replay.desired_heightmap) {
                 (Some(a), Some(b)) => a.occupancy_iou(b, TRUTH_MIN_HEIGHT_M),
                 _ => None,

@@ -46,16 +46,20 @@ pub struct SuiteScenes {
     pub push_tap: Vec<Scene>,
 }
 
-/// The paper's scenes: the letters (issue 11's candidates), `tap_1..3` and `pt_1..3`.
+/// The paper's scenes: the letters `push_c`, `push_e`, `push_sigma` (built in), and the
+/// candidates `tap_1..3` and `pt_1..3`.
 pub fn paper_scenes() -> Result<SuiteScenes> {
     let candidates = |names: &[&str]| -> Result<Vec<Scene>> {
         names
             .iter()
-            .map(|n| Scene::letter_candidate(n).with_context(|| format!("scene {n}")))
+            .map(|n| Scene::candidate(n).with_context(|| format!("scene {n}")))
             .collect()
     };
     Ok(SuiteScenes {
-        push: candidates(&["push_c_letter", "push_e_letter", "push_sigma_letter"])?,
+        push: ["push_c", "push_e", "push_sigma"]
+            .iter()
+            .map(|n| Scene::builtin(n).with_context(|| format!("scene {n}")))
+            .collect::<Result<_>>()?,
         tap: candidates(&["tap_1", "tap_2", "tap_3"])?,
         push_tap: candidates(&["pt_1", "pt_2", "pt_3"])?,
     })

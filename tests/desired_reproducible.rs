@@ -1,18 +1,26 @@
 //! Every built-in scene loads, builds and makes its desired image `I*`; the same seed makes the
 //! same `I*` bit for bit (and the same ground truth), and `I*` differs from the initial image.
-//! The two builds of a scene run on two threads (the full-size scenes take 25-45 s each).
+//! The two builds of a scene run on two threads. The full-size letters' scripts are cut to
+//! their first pushes here: a whole script takes ~1 min a build, the property is the code's,
+//! and `tests/letter_scenes.rs` builds each letter with its whole script.
 
 mod common;
 
 use common::prepare_or_skip as prepare;
-use sandservo::scenes::{Scene, builtin};
+use sandservo::scenes::{Scene, Target, builtin};
+
+/// Scripted pushes kept of a longer script.
+const MAX_SCRIPTED_ACTIONS: usize = 3;
 
 #[test]
 fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
     let names: Vec<&str> = builtin().iter().map(|b| b.name).collect();
     assert!(!names.is_empty());
     for name in names {
-        let scene = Scene::builtin(name).expect("built in");
+        let mut scene = Scene::builtin(name).expect("built in");
+        if let Target::Scripted { actions } = &mut scene.target {
+            actions.truncate(MAX_SCRIPTED_ACTIONS);
+        }
         let (a, b) = std::thread::scope(|s| {
             let other = s.spawn(|| prepare(&scene));
             (prepare(&scene), other.join().expect("the second build"))

@@ -1,26 +1,19 @@
-//! Rendered images look like the real ones: on every full-size scene (its settled initial
-//! state and its desired state) the look statistics (luminance autocorrelation, high-pass and
-//! V std, contour roughness, floor noise) fall inside the real images' ranges, and the real
-//! images themselves satisfy the contract (so it measures what the real camera shows). The
-//! image error lives on the paper's scale: two frames of one state are closer than the
-//! initial and the desired state, which lie as far apart as the paper's initial errors.
+//! Rendered images look like the real ones: the look statistics (luminance autocorrelation,
+//! high-pass and V std, contour roughness, floor noise) of the C's settled initial state and
+//! its desired state on two packings fall inside the real images' ranges (every letter's, on
+//! seed 1, in `tests/letter_scenes.rs`), and the real images themselves satisfy the contract
+//! (so it measures what the real camera shows). The image error lives on the paper's scale:
+//! two frames of one state are closer than the initial and the desired state, which lie as
+//! far apart as the paper's initial errors.
 
 use sandservo::realism::{self, LookContract};
-use sandservo::scenes::{Scene, builtin, real_data};
+use sandservo::scenes::{Scene, real_data};
 use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
 
-/// The built-in scenes at the real setup's scale: its 640 x 480 camera over a sandbox at
-/// least 40 cm long (the small test scenes put a lower camera over a 24 x 18 cm box).
+/// The full-size scenes whose error scale is checked: the C (a build of a letter takes ~1 min,
+/// and the three letters measure alike, README "The camera against the real one").
 fn full_size_scenes() -> Vec<Scene> {
-    builtin()
-        .iter()
-        .filter_map(|b| Scene::builtin(b.name).ok())
-        .filter(|s| {
-            s.camera.width_px == 640
-                && s.camera.height_px == 480
-                && s.sandbox.inner_size_m[0] >= 0.4
-        })
-        .collect()
+    vec![Scene::builtin("push_c").expect("built in")]
 }
 
 fn renders_or_skip(test: &str, scene: &Scene) -> Option<realism::SceneRenders> {
@@ -64,13 +57,16 @@ fn real_images_satisfy_the_look_contract() {
 fn rendered_full_size_scenes_look_like_the_real_images() {
     let test = "rendered_full_size_scenes_look_like_the_real_images";
     let scenes = full_size_scenes();
-    assert!(!scenes.is_empty(), "{test}: no full-size built-in scene");
     let contract = LookContract::default();
     for scene in &scenes {
         let Some(r) = renders_or_skip(test, scene) else {
             return;
         };
-        for (what, img) in [("initial", &r.initial), ("desired", &r.desired)] {
+        for (what, img) in [
+            ("initial", &r.initial),
+            ("desired", &r.desired),
+            ("desired, other seed", &r.desired_other_seed),
+        ] {
             let s = realism::look(what, img).expect("statistics");
             eprintln!("{test}: {} {what}: {s:?}", scene.name);
             let v = contract.violations(&s);

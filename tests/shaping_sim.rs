@@ -308,8 +308,12 @@ fn a_learned_push_from_the_image_edge_keeps_the_tool_in_view() {
     // S at u = 634 puts the approach point B beyond the image's edge; clipped to the edge, the
     // tool was lost there (the tip's visible part lags inward and the servo drives it out).
     // Targets are kept servo.image_margin_px inside the image, so the push is made. push_c:
-    // its sandbox and workspace reach the image's edge.
-    let scene = Scene::builtin("push_c").expect("built in");
+    // its sandbox and workspace reach the image's edge (its script cut to three pushes: the
+    // desired shape does not matter here, and the whole script takes ~1 min).
+    let mut scene = Scene::builtin("push_c").expect("built in");
+    if let Target::Scripted { actions } = &mut scene.target {
+        actions.truncate(3);
+    }
     let options = RunOptions {
         strategy: Some(sandservo::scenes::PushStrategy::Learned),
         max_iterations: Some(1),

@@ -139,10 +139,11 @@ pub struct MaterialSpec {
     /// than quartz (~0.5) gives dry sand's slump (measured: a 4 cm cut wall without cohesion
     /// slumps ~13 mm at 0.3, ~4 mm at 0.35 and barely at 0.5).
     pub friction: f64,
-    /// Granular Bond number `Bo = F_c / (m g)`: cohesion force over grain weight. 8: the
+    /// Granular Bond number `Bo = F_c / (m g)`: cohesion force over grain weight. 16: the
     /// coarse grains stand for many real ones, and kinetic sand pushed by a tool moves as a
     /// cohesive block, so a push leaves a clean notch instead of sand slumping back into it
-    /// and flowing round the tool (`sand_physics` tests).
+    /// and flowing round the tool; at 8 the strip between two adjacent pushes gave way into
+    /// the first channel (19.5 % of their footprints covered, target 10 %; `sand_physics`).
     pub bond_number: f64,
     /// Gap (as a fraction of the radius) at which a liquid bridge breaks. 0.6: kinetic sand's
     /// silicone bridges stretch far; with 0.1 a freshly pushed (dilated) face collapsed back
@@ -158,7 +159,7 @@ impl Default for MaterialSpec {
             grain_radius_m: 0.003,
             grain_density_kg_per_m3: 1600.0,
             friction: 0.3,
-            bond_number: 8.0,
+            bond_number: 16.0,
             cohesion_gap_ratio: 0.6,
             cohesion: true,
         }
@@ -452,6 +453,14 @@ const BUILTINS: &[BuiltinScene] = &[
         toml: include_str!("../scenes/push_c.toml"),
     },
     BuiltinScene {
+        name: "push_e",
+        toml: include_str!("../scenes/push_e.toml"),
+    },
+    BuiltinScene {
+        name: "push_sigma",
+        toml: include_str!("../scenes/push_sigma.toml"),
+    },
+    BuiltinScene {
         name: "tap_small",
         toml: include_str!("../scenes/tap_small.toml"),
     },
@@ -461,25 +470,11 @@ const BUILTINS: &[BuiltinScene] = &[
     },
 ];
 
-/// The paper's letters as candidate scenes (issue 11): full-size flat beds shaped toward the
-/// real C, E and Σ by scripted pushes. Not built in (their pushed contours are rougher than
-/// the real ones on some packings), but embedded so that suites run them from any folder.
-const LETTER_CANDIDATES: &[BuiltinScene] = &[
-    BuiltinScene {
-        name: "push_c_letter",
-        toml: include_str!("../letters/push_c_letter.toml"),
-    },
-    BuiltinScene {
-        name: "push_e_letter",
-        toml: include_str!("../letters/push_e_letter.toml"),
-    },
-    BuiltinScene {
-        name: "push_sigma_letter",
-        toml: include_str!("../letters/push_sigma_letter.toml"),
-    },
-    // The tapping and push+tap experiments (issue 14) are candidates too: their desired
-    // images lie nearer their initial ones than issue 10's contract on the error's scale
-    // asks (e 0.47 on tap_1, target 0.5-0.8: taps change the image little).
+/// Candidate scenes, not built in: the tapping and push+tap experiments (issue 14). Their
+/// desired images lie nearer their initial ones than issue 10's contract on the error's scale
+/// asks (e 0.47 on tap_1, target 0.5-0.8: taps change the image little). Embedded so that
+/// suites run them from any folder.
+const CANDIDATES: &[BuiltinScene] = &[
     BuiltinScene {
         name: "tap_1",
         toml: include_str!("../scenes/tap_1.toml"),
@@ -506,9 +501,9 @@ const LETTER_CANDIDATES: &[BuiltinScene] = &[
     },
 ];
 
-/// The candidate scenes: the letters C, E, Σ, then `tap_1..3` and `pt_1..3`.
-pub fn letter_candidates() -> &'static [BuiltinScene] {
-    LETTER_CANDIDATES
+/// The candidate scenes: `tap_1..3` and `pt_1..3`.
+pub fn candidates() -> &'static [BuiltinScene] {
+    CANDIDATES
 }
 
 /// Largest scene file read, bytes (4 MiB: a scene is a page of TOML; its longest lists, the
@@ -583,21 +578,21 @@ impl Scene {
         Scene::from_toml_str(b.toml, Path::new(&format!("builtin:{}", b.name)))
     }
 
-    /// A candidate scene by name (`push_c_letter`, `push_e_letter`, `push_sigma_letter`,
-    /// `tap_1..3`, `pt_1..3`).
-    pub fn letter_candidate(name: &str) -> Result<Scene, SceneError> {
-        let b = LETTER_CANDIDATES
-            .iter()
-            .find(|b| b.name == name)
-            .ok_or_else(|| SceneError::UnknownScene {
-                name: name.to_string(),
-                known: LETTER_CANDIDATES
-                    .iter()
-                    .map(|b| b.name)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })?;
-        Scene::from_toml_str(b.toml, Path::new(&format!("letters:{}", b.name)))
+    /// A candidate scene by name (`tap_1..3`, `pt_1..3`).
+    pub fn candidate(name: &str) -> Result<Scene, SceneError> {
+        let b =
+            CANDIDATES
+                .iter()
+                .find(|b| b.name == name)
+                .ok_or_else(|| SceneError::UnknownScene {
+                    name: name.to_string(),
+                    known: CANDIDATES
+                        .iter()
+                        .map(|b| b.name)
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })?;
+        Scene::from_toml_str(b.toml, Path::new(&format!("candidate:{}", b.name)))
     }
 
     /// A built-in scene name, or else a path to a scene file.

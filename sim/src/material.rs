@@ -10,7 +10,8 @@
 //! - cohesion between grains only, of fixed strength while touching, fading to zero at a small
 //!   gap, re-formed on every new contact (bridges break and re-form, which makes the flow ductile);
 //! - stiff contacts (`length_unit` about the grain diameter and a contact natural frequency of
-//!   360 Hz) so that cohesion does not sink grains into each other.
+//!   480 Hz) so that cohesion does not sink grains into each other;
+//! - a fresh bed consolidated under damping, so that its bridges form without flinging grains.
 
 use crate::error::{SimError, invalid};
 use sandservo_scenes::MaterialSpec;
@@ -27,7 +28,7 @@ pub struct SandMaterial {
     pub grain_density_kg_per_m3: f64,
     /// Coulomb friction coefficient (grain-grain, grain-box, grain-tool).
     pub friction: f64,
-    /// Granular Bond number `Bo = F_c / (m g)` (default 8, see `MaterialSpec::bond_number`).
+    /// Granular Bond number `Bo = F_c / (m g)` (default 16, see `MaterialSpec::bond_number`).
     pub bond_number: f64,
     /// Bridge rupture gap as a fraction of `r` (cohesion fades linearly to zero at this gap).
     pub cohesion_gap_ratio: f64,
@@ -106,14 +107,16 @@ pub struct SimConfig {
     /// Physics time step, seconds. 1/120 s: the tool command runs at 100 Hz and is held
     /// (zero-order) across steps; stiff mm contacts need the short step.
     pub dt_s: f64,
-    /// Solver iterations per step. 4: resting overlaps are held by the contact stiffness
-    /// ([`SimConfig::contact_natural_frequency_hz`]); 8 doubles the constraint solver's work and
-    /// left a 6 cm push's footprint 8.1 % covered against 2.5 % (the physics tests).
+    /// Solver iterations per step. 6: resting overlaps are held by the contact stiffness
+    /// ([`SimConfig::contact_natural_frequency_hz`]); with the Bond-16 cohesion, 6 holds the
+    /// pushed strips between adjacent pushes (`sand_physics`), and each iteration adds to the
+    /// constraint solver's work.
     pub solver_iterations: usize,
     /// Contact natural frequency, Hz (Rapier's default 30 Hz is far too soft for mm grains).
-    /// 360 Hz keeps the resting overlaps under cohesion of 8 grain weights below the wake
+    /// 480 Hz keeps the resting overlaps under cohesion of 16 grain weights below the wake
     /// threshold ([`SimConfig::wake_overlap_ratio`]), so the activity window does not wake
-    /// the whole bed; the overlap falls with the square of the frequency.
+    /// the whole bed: the overlap grows with the load (1 + Bo) and falls with the square of
+    /// the frequency, and 8 grain weights needed 360 Hz (360 Hz x sqrt(17 / 9) is 495 Hz).
     pub contact_natural_frequency_hz: f64,
     /// Contact damping ratio.
     pub contact_damping_ratio: f64,
@@ -121,11 +124,11 @@ pub struct SimConfig {
     /// contact-pair counts explode for mm grains).
     pub length_unit_diameters: f64,
     /// Activity window: grains within this distance of the tool (ahead of and beside it) are
-    /// simulated, metres. 4 cm: on the window-vs-all-dynamic test, 3-run mean heightmaps
-    /// differ by 2.24 mm RMS at 3 cm and 1.8-1.9 mm at 4 cm (1.77 mm over 5 runs; target
-    /// 2 mm); with the shallow
-    /// reach below and behind the tool ([`SimConfig::activity_margin_below_m`],
-    /// [`SimConfig::activity_margin_trailing_m`]) a full push on push_c costs ~1.9 s.
+    /// simulated, metres. 6 cm: the cohesive sand carries a push's compression front further
+    /// than 4 cm, and the window-vs-all-dynamic test's mean heightmaps differ by less than
+    /// 2 mm RMS from 6 cm on (README "The simulator in numbers"); with the shallow reach
+    /// below and behind the tool ([`SimConfig::activity_margin_below_m`],
+    /// [`SimConfig::activity_margin_trailing_m`]) that keeps the loop's speed target.
     pub activity_margin_m: f64,
     /// How far the activity window reaches below the tool, metres. The tool comes down on
     /// sand at most at its vertical speed (1.2 mm per step at 0.1 m/s), so 1.5 cm wakes the
@@ -154,12 +157,12 @@ pub struct SimConfig {
     pub all_dynamic: bool,
     /// Seconds the sand is left to settle after the initial sand is built.
     pub settle_time_s: f64,
-    /// Linear damping of every grain while a fresh cohesive bed consolidates, 1/s (0: off,
-    /// the default material's setting). The bed is rained from a loose lattice whose grains
+    /// Linear damping of every grain while a fresh cohesive bed consolidates, 1/s (0: off).
+    /// 100/s: the bed is rained from a loose lattice whose grains
     /// lie inside each other's bridge reach, so cohesion snaps them together at tens of g;
     /// undamped, a strong cohesion (Bond 16) flings grains over the sandbox wall. Damped,
-    /// they creep together and the bed consolidates with its bridges formed. Used by
-    /// [`candidate_kinetic_sand`]; dry sand is never damped (it would come to rest jammed).
+    /// they creep together and the bed consolidates with its bridges formed. Dry sand is never
+    /// damped (it would come to rest jammed: a dry cut wall then slumps 3 mm, not 15 mm).
     pub consolidation_damping_per_s: f64,
     /// How long a fresh bed consolidates under that damping before its first settling,
     /// simulated seconds (once per world; a restored snapshot counts as consolidated).
@@ -170,11 +173,11 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             dt_s: 1.0 / 120.0,
-            solver_iterations: 4,
-            contact_natural_frequency_hz: 360.0,
+            solver_iterations: 6,
+            contact_natural_frequency_hz: 480.0,
             contact_damping_ratio: 10.0,
             length_unit_diameters: 1.0,
-            activity_margin_m: 0.04,
+            activity_margin_m: 0.06,
             activity_margin_below_m: 0.015,
             activity_margin_trailing_m: 0.015,
             freeze_speed_m_per_s: 0.002,
@@ -183,7 +186,7 @@ impl Default for SimConfig {
             settle_speed_m_per_s: 0.005,
             all_dynamic: false,
             settle_time_s: 1.0,
-            consolidation_damping_per_s: 0.0,
+            consolidation_damping_per_s: 100.0,
             consolidation_s: 1.5,
         }
     }
@@ -247,29 +250,4 @@ impl SimConfig {
         }
         Ok(())
     }
-}
-
-/// Issue 11's candidate kinetic sand, measured but not the default: Bond number 16 (twice the
-/// default cohesion); contacts at 480 Hz with 6 solver iterations (the resting overlap grows
-/// with the cohesion and falls with the square of the frequency: 360 Hz x sqrt(17 / 9) is
-/// 495 Hz); the fresh bed consolidated for 1.5 s under a damping of 100/s; and a 6 cm
-/// activity window (the stronger sand carries a push's compression further than 4 cm). Its
-/// pushed strips stand where the default material's give way (`sand_physics`; figures in the
-/// README's "The simulator in numbers"). Adopting it as the default changes what every push
-/// does (the letters' scripted pushes move the contour further and would need their depths
-/// calibrated again), so it lives here, in one place, until then.
-pub fn candidate_kinetic_sand() -> (MaterialSpec, SimConfig) {
-    (
-        MaterialSpec {
-            bond_number: 16.0,
-            ..MaterialSpec::default()
-        },
-        SimConfig {
-            contact_natural_frequency_hz: 480.0,
-            solver_iterations: 6,
-            consolidation_damping_per_s: 100.0,
-            activity_margin_m: 0.06,
-            ..SimConfig::default()
-        },
-    )
 }

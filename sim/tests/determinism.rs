@@ -161,10 +161,9 @@ fn bad_configurations_are_errors() {
         let err = config.validate().expect_err(field);
         assert!(err.to_string().contains(field), "{field}: {err}");
     }
-    let (_, candidate) = sandservo_sim::material::candidate_kinetic_sand();
-    candidate
+    SimConfig::default()
         .validate()
-        .expect("the candidate's settings are valid");
+        .expect("the default settings are valid");
 }
 
 #[test]

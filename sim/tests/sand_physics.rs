@@ -4,7 +4,6 @@
 //! tunnels through the floor, walls or tool.
 
 use sandservo_scenes::{InitialSand, MaterialSpec, Pile, RegionM, ScriptedAction};
-use sandservo_sim::material::candidate_kinetic_sand;
 use sandservo_sim::script::{ScriptParams, move_to, run_action};
 use sandservo_sim::{
     SandMaterial, SandWorld, SandboxView, SimConfig, ToolCommand, ToolShape, init,
@@ -669,53 +668,16 @@ fn two_push_union_covered(what: &str, spec: &MaterialSpec, config: &SimConfig) -
     mean
 }
 
-/// Issue 11's target, not met by the default material (README "The simulator in numbers"):
-/// the second push's strip gives way sideways into the first channel (19.5 % of the union
-/// covered, mean of three packings). [`candidate_kinetic_sand`] meets it (the next test).
-/// Run with `cargo test --release -- --ignored`.
 #[test]
-#[ignore = "issue 11 target not met by the default material: two adjacent pushes leave ~19.5 % covered (target 10 %)"]
 fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
+    // The strip between the two channels must not give way sideways into the first one (it
+    // did with half the cohesion, Bond 8: 19.5 % of the union covered), and the fresh bed
+    // flings no grain out of the box while it consolidates (undamped, this cohesion loses
+    // grains over the wall).
     let mean = two_push_union_covered(
         "default material",
         &MaterialSpec::default(),
         &SimConfig::default(),
     );
     assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
-}
-
-#[test]
-fn the_candidate_material_leaves_no_ridge_between_two_pushes_and_clean_single_notches() {
-    // Issue 11's candidate (twice the cohesion, stiffer contacts, a damped consolidation of
-    // the fresh bed): two adjacent pushes leave at most 10 % of their footprints covered, a
-    // single 6 cm push at most 10 % with its walls standing, and the bed flings no grain out
-    // of the box while it consolidates (undamped, this cohesion loses grains over the wall).
-    let (spec, config) = candidate_kinetic_sand();
-    let mean = two_push_union_covered("candidate", &spec, &config);
-    assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
-    let (footprint, walls, _) = single_push_outcome("candidate", &spec, &config);
-    assert!(
-        footprint <= 0.10,
-        "single push: footprint {:.1} % covered",
-        100.0 * footprint
-    );
-    assert!(
-        walls >= 0.8,
-        "single push: walls {:.0} % standing",
-        100.0 * walls
-    );
-}
-
-#[test]
-fn the_activity_window_agrees_with_all_dynamic_physics_on_the_candidate_material() {
-    // As for the default material; the candidate's 6 cm window is what makes it hold (the
-    // stronger sand carries a push's compression further than 4 cm).
-    let (spec, config) = candidate_kinetic_sand();
-    let push = ScriptedAction::Push {
-        from_m: [0.04, 0.01],
-        to_m: [-0.03, 0.01],
-        yaw_rad: 0.0,
-    };
-    let rms = window_vs_all_dynamic_of_m("push, candidate", &spec, &config, &bed(0.02), &push);
-    assert!(rms < 0.002, "RMS {rms} m");
 }
