@@ -1,16 +1,20 @@
 //! Every built-in scene loads, builds and makes its desired image `I*`; the same seed makes the
 //! same `I*` bit for bit (and the same ground truth), and `I*` differs from the initial image.
-//! The two builds of a scene run on two threads. The full-size letters' scripts are cut to
-//! their first pushes here: a whole script takes ~1 min a build, the property is the code's,
-//! and `tests/letter_scenes.rs` builds each letter with its whole script.
+//! The two builds of a scene run on two threads. The C (the main job's scene) is built with its
+//! whole script; the other letters' scripts are cut to their first pushes here (a whole script
+//! takes ~1 min a build, the property is the code's, and `tests/letter_scenes.rs` builds each
+//! letter with its whole script).
 
 mod common;
 
 use common::prepare_or_skip as prepare;
 use sandservo::scenes::{Scene, Target, builtin};
 
-/// Scripted pushes kept of a longer script.
+/// Scripted pushes kept of a longer script (but the main job's).
 const MAX_SCRIPTED_ACTIONS: usize = 3;
+
+/// The scene built with its whole script.
+const MAIN_JOB_SCENE: &str = "push_c";
 
 #[test]
 fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
@@ -18,7 +22,9 @@ fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
     assert!(!names.is_empty());
     for name in names {
         let mut scene = Scene::builtin(name).expect("built in");
-        if let Target::Scripted { actions } = &mut scene.target {
+        if let Target::Scripted { actions } = &mut scene.target
+            && name != MAIN_JOB_SCENE
+        {
             actions.truncate(MAX_SCRIPTED_ACTIONS);
         }
         let (a, b) = std::thread::scope(|s| {

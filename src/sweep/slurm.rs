@@ -36,7 +36,7 @@ pub struct SlurmSettings {
     /// Minutes one run is budgeted (default: [`SETUP_MINUTES`] +
     /// [`MINUTES_PER_ITERATION`] x the largest iteration budget of the plan's scenes).
     pub minutes_per_run: Option<f64>,
-    /// Memory one run is budgeted, MiB: a run of `push_c` peaks at 0.32 GiB resident here
+    /// Memory one run is budgeted, MiB: a run of `push_c` peaks at 0.29 GiB resident here
     /// (`/usr/bin/time -v`), so 1 GiB by default.
     pub memory_per_run_mb: u64,
     /// `--partition` (default: the cluster's default partition).
