@@ -563,36 +563,24 @@ impl Scene {
 
     /// A built-in scene by name.
     pub fn builtin(name: &str) -> Result<Scene, SceneError> {
-        let b =
-            BUILTINS
-                .iter()
-                .find(|b| b.name == name)
-                .ok_or_else(|| SceneError::UnknownScene {
-                    name: name.to_string(),
-                    known: BUILTINS
-                        .iter()
-                        .map(|b| b.name)
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                })?;
-        Scene::from_toml_str(b.toml, Path::new(&format!("builtin:{}", b.name)))
+        Scene::embedded(BUILTINS, name, "builtin")
     }
 
     /// A candidate scene by name (`tap_1..3`, `pt_1..3`).
     pub fn candidate(name: &str) -> Result<Scene, SceneError> {
-        let b =
-            CANDIDATES
-                .iter()
-                .find(|b| b.name == name)
-                .ok_or_else(|| SceneError::UnknownScene {
-                    name: name.to_string(),
-                    known: CANDIDATES
-                        .iter()
-                        .map(|b| b.name)
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                })?;
-        Scene::from_toml_str(b.toml, Path::new(&format!("candidate:{}", b.name)))
+        Scene::embedded(CANDIDATES, name, "candidate")
+    }
+
+    /// The scene `name` of `table`, its origin named `KIND:NAME` in errors.
+    fn embedded(table: &[BuiltinScene], name: &str, kind: &str) -> Result<Scene, SceneError> {
+        let b = table
+            .iter()
+            .find(|b| b.name == name)
+            .ok_or_else(|| SceneError::UnknownScene {
+                name: name.to_string(),
+                known: table.iter().map(|b| b.name).collect::<Vec<_>>().join(", "),
+            })?;
+        Scene::from_toml_str(b.toml, Path::new(&format!("{kind}:{}", b.name)))
     }
 
     /// A built-in scene name, or else a path to a scene file.
