@@ -49,19 +49,17 @@ pub struct SuiteScenes {
 /// The paper's scenes: the letters `push_c`, `push_e`, `push_sigma` (built in), and the
 /// candidates `tap_1..3` and `pt_1..3`.
 pub fn paper_scenes() -> Result<SuiteScenes> {
-    let candidates = |names: &[&str]| -> Result<Vec<Scene>> {
+    type Loader = fn(&str) -> Result<Scene, sandservo_scenes::SceneError>;
+    let load = |names: &[&str], by: Loader| -> Result<Vec<Scene>> {
         names
             .iter()
-            .map(|n| Scene::candidate(n).with_context(|| format!("scene {n}")))
+            .map(|n| by(n).with_context(|| format!("scene {n}")))
             .collect()
     };
     Ok(SuiteScenes {
-        push: ["push_c", "push_e", "push_sigma"]
-            .iter()
-            .map(|n| Scene::builtin(n).with_context(|| format!("scene {n}")))
-            .collect::<Result<_>>()?,
-        tap: candidates(&["tap_1", "tap_2", "tap_3"])?,
-        push_tap: candidates(&["pt_1", "pt_2", "pt_3"])?,
+        push: load(&["push_c", "push_e", "push_sigma"], Scene::builtin)?,
+        tap: load(&["tap_1", "tap_2", "tap_3"], Scene::candidate)?,
+        push_tap: load(&["pt_1", "pt_2", "pt_3"], Scene::candidate)?,
     })
 }
 

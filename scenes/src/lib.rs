@@ -470,10 +470,11 @@ const BUILTINS: &[BuiltinScene] = &[
     },
 ];
 
-/// Candidate scenes, not built in: the tapping and push+tap experiments (issue 14). Their
-/// desired images lie nearer their initial ones than issue 10's contract on the error's scale
-/// asks (e 0.47 on tap_1, target 0.5-0.8: taps change the image little). Embedded so that
-/// suites run them from any folder.
+/// Candidate scenes, not built in: the tapping and push+tap experiments (issue 14). With the
+/// former Bond-8 sand their desired images lay nearer their initial ones than issue 10's
+/// contract on the error's scale asks (e 0.47 on tap_1, target 0.5-0.8: taps change the image
+/// little); on today's sand they are not checked against it yet. Embedded so that suites run
+/// them from any folder.
 const CANDIDATES: &[BuiltinScene] = &[
     BuiltinScene {
         name: "tap_1",
