@@ -46,20 +46,19 @@ pub struct SuiteScenes {
     pub push_tap: Vec<Scene>,
 }
 
-/// The paper's scenes: the letters `push_c`, `push_e`, `push_sigma` (built in), and the
-/// candidates `tap_1..3` and `pt_1..3`.
+/// The paper's scenes (built in): the letters `push_c`, `push_e`, `push_sigma`, the tapping
+/// experiments `tap_1..3` and the push+tap experiments `pt_1..3`.
 pub fn paper_scenes() -> Result<SuiteScenes> {
-    type Loader = fn(&str) -> Result<Scene, sandservo_scenes::SceneError>;
-    let load = |names: &[&str], by: Loader| -> Result<Vec<Scene>> {
+    let load = |names: &[&str]| -> Result<Vec<Scene>> {
         names
             .iter()
-            .map(|n| by(n).with_context(|| format!("scene {n}")))
+            .map(|n| Scene::builtin(n).with_context(|| format!("scene {n}")))
             .collect()
     };
     Ok(SuiteScenes {
-        push: load(&["push_c", "push_e", "push_sigma"], Scene::builtin)?,
-        tap: load(&["tap_1", "tap_2", "tap_3"], Scene::candidate)?,
-        push_tap: load(&["pt_1", "pt_2", "pt_3"], Scene::candidate)?,
+        push: load(&["push_c", "push_e", "push_sigma"])?,
+        tap: load(&["tap_1", "tap_2", "tap_3"])?,
+        push_tap: load(&["pt_1", "pt_2", "pt_3"])?,
     })
 }
 

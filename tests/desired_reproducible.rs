@@ -1,20 +1,19 @@
 //! Every built-in scene loads, builds and makes its desired image `I*`; the same seed makes the
 //! same `I*` bit for bit (and the same ground truth), and `I*` differs from the initial image.
-//! The two builds of a scene run on two threads. The C (the main job's scene) is built with its
-//! whole script; the other letters' scripts are cut to their first pushes here (a whole script
-//! takes ~1 min a build, the property is the code's, and `tests/letter_scenes.rs` builds each
-//! letter with its whole script).
+//! The two builds of a scene run on two threads. Scripts are cut to their first and last
+//! actions here: the settling and those actions exercise every kind of initial sand and action
+//! (a push+tap script taps first and pushes last), the property is the code's, and a whole
+//! script adds up to a minute a build
+//! (`tests/letter_scenes.rs` builds each letter with its whole script, `tests/look_realism.rs`
+//! the C, `tap_2` and `pt_3`).
 
 mod common;
 
 use common::prepare_or_skip as prepare;
 use sandservo::scenes::{Scene, Target, builtin};
 
-/// Scripted pushes kept of a longer script (but the main job's).
-const MAX_SCRIPTED_ACTIONS: usize = 3;
-
-/// The scene built with its whole script.
-const MAIN_JOB_SCENE: &str = "push_c";
+/// Scripted actions kept at each end of a longer script.
+const KEPT_ACTIONS_EACH_END: usize = 2;
 
 #[test]
 fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
@@ -23,9 +22,9 @@ fn every_builtin_scene_makes_the_same_desired_image_from_the_same_seed() {
     for name in names {
         let mut scene = Scene::builtin(name).expect("built in");
         if let Target::Scripted { actions } = &mut scene.target
-            && name != MAIN_JOB_SCENE
+            && actions.len() > 2 * KEPT_ACTIONS_EACH_END
         {
-            actions.truncate(MAX_SCRIPTED_ACTIONS);
+            actions.drain(KEPT_ACTIONS_EACH_END..actions.len() - KEPT_ACTIONS_EACH_END);
         }
         let (a, b) = std::thread::scope(|s| {
             let other = s.spawn(|| prepare(&scene));

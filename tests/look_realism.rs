@@ -1,19 +1,24 @@
 //! Rendered images look like the real ones: the look statistics (luminance autocorrelation,
-//! high-pass and V std, contour roughness, floor noise) of the C's settled initial state and
-//! its desired state on two packings fall inside the real images' ranges (every letter's, on
-//! seed 1, in `tests/letter_scenes.rs`), and the real images themselves satisfy the contract
-//! (so it measures what the real camera shows). The image error lives on the paper's scale:
-//! two frames of one state are closer than the initial and the desired state, which lie as
-//! far apart as the paper's initial errors.
+//! high-pass and V std, contour roughness, floor noise) of the settled initial state and the
+//! desired state on two packings of the C, `tap_2` and `pt_3` fall inside the real images'
+//! ranges (every letter's, on seed 1, in `tests/letter_scenes.rs`), and the real images
+//! themselves satisfy the contract (so it measures what the real camera shows). The image
+//! error lives on the paper's scale: two frames of one state are closer than the initial and
+//! the desired state, which lie as far apart as the paper's initial errors.
 
 use sandservo::realism::{self, LookContract};
 use sandservo::scenes::{Scene, real_data};
 use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
 
 /// The full-size scenes whose error scale is checked: the C (a build of a letter takes ~1 min,
-/// and the three letters measure alike, README "The camera against the real one").
+/// and the three letters measure alike, README "The camera against the real one"), and of the
+/// tapping and the push+tap experiments the one whose `e(I_1, I*)` lies nearest the scale's
+/// lower bound (`tap_2` 0.502, `pt_3` 0.509 on seed 1; README "Tapping and push+tap").
 fn full_size_scenes() -> Vec<Scene> {
-    vec![Scene::builtin("push_c").expect("built in")]
+    ["push_c", "tap_2", "pt_3"]
+        .into_iter()
+        .map(|n| Scene::builtin(n).expect("built in"))
+        .collect()
 }
 
 fn renders_or_skip(test: &str, scene: &Scene) -> Option<realism::SceneRenders> {

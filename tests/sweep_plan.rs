@@ -480,3 +480,19 @@ setup = ["module load opencv", "export X=1"]
     .expect("script");
     assert_eq!(default.shards, slurm::DEFAULT_MAX_SHARDS);
 }
+
+#[test]
+fn every_shipped_plan_loads_and_expands() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).expect("sweeps/") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let text = std::fs::read_to_string(&path).expect("plan text");
+            let p = Plan::from_toml(&text, &dir).unwrap_or_else(|e| panic!("{path:?}: {e:#}"));
+            assert!(!ids(&p).is_empty(), "{path:?}: no cells");
+            names.push(path);
+        }
+    }
+    assert!(names.len() >= 4, "{names:?}");
+}

@@ -353,6 +353,13 @@ pub enum ContourMatching {
     /// pairing, not the minimum-sum one, reproduces the paper's `μ(d) = 42 px, σ = 10 px`
     /// (~41 px; the minimum-sum matching gives ~27 px): see `tests/human_triplets_statistics.rs`.
     ByV,
+    /// Pair each sample of the reference (current) contour with the nearest sample of the
+    /// other, samples of the other may be used more than once (not the paper's). A permutation
+    /// must give every desired sample a partner: where a fresh notch lengthens the current
+    /// contour, the minimum-sum assignment pairs a notch wall with a desired point far along
+    /// it, and the maximum strategy (eq. 14) then pushes along the contour (README "The
+    /// paper's letters"). Nearest pairs stay local.
+    Nearest,
 }
 
 impl Default for PushParams {

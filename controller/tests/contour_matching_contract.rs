@@ -194,3 +194,47 @@ fn bad_contours_are_errors() {
     ));
     assert!(assignment(&[1.0, 2.0, 3.0], 2).is_err());
 }
+
+#[test]
+fn nearest_pairing_takes_each_samples_nearest_sample() {
+    let mut rng = common::rng(5);
+    for _ in 0..50 {
+        let a = random_contour(&mut rng, 10, 30.0);
+        let b = shuffled(&random_contour(&mut rng, 10, 30.0), &mut rng);
+        let paired = pair_contours(&a, &b, ContourMatching::Nearest).expect("same N");
+        for (p, q) in a.points_px.iter().zip(&paired.points_px) {
+            assert!(
+                b.points_px.contains(q),
+                "{q:?} is not a sample of the other"
+            );
+            let d = |x: &[f64; 2]| ((p[0] - x[0]).powi(2) + (p[1] - x[1]).powi(2)).sqrt();
+            assert!(
+                b.points_px.iter().all(|o| d(q) <= d(o)),
+                "{q:?} not nearest"
+            );
+        }
+        // No permutation pairs closer on the mean.
+        let nearest = mean_pair_distance_px(&a, &paired).expect("same N");
+        assert!(nearest <= matched_distance_px(&a, &b).expect("same N") + 1e-9);
+    }
+    // Two contours that are one shifted: every sample's nearest is its shifted self.
+    let a = Contour::new(
+        (0..10)
+            .map(|i| [400.0, 100.0 + 20.0 * f64::from(i)])
+            .collect(),
+    );
+    let b = Contour::new(
+        a.points_px
+            .iter()
+            .rev()
+            .map(|p| [p[0] - 5.0, p[1]])
+            .collect(),
+    );
+    let paired = pair_contours(&a, &b, ContourMatching::Nearest).expect("same N");
+    assert!(
+        a.points_px
+            .iter()
+            .zip(&paired.points_px)
+            .all(|(p, q)| q == &[p[0] - 5.0, p[1]])
+    );
+}

@@ -468,14 +468,6 @@ const BUILTINS: &[BuiltinScene] = &[
         name: "pt_small",
         toml: include_str!("../scenes/pt_small.toml"),
     },
-];
-
-/// Candidate scenes, not built in: the tapping and push+tap experiments (issue 14). With the
-/// former Bond-8 sand their desired images lay nearer their initial ones than issue 10's
-/// contract on the error's scale asks (e 0.47 on tap_1, target 0.5-0.8: taps change the image
-/// little); on today's sand they are not checked against it yet. Embedded so that suites run
-/// them from any folder.
-const CANDIDATES: &[BuiltinScene] = &[
     BuiltinScene {
         name: "tap_1",
         toml: include_str!("../scenes/tap_1.toml"),
@@ -501,11 +493,6 @@ const CANDIDATES: &[BuiltinScene] = &[
         toml: include_str!("../scenes/pt_3.toml"),
     },
 ];
-
-/// The candidate scenes: `tap_1..3` and `pt_1..3`.
-pub fn candidates() -> &'static [BuiltinScene] {
-    CANDIDATES
-}
 
 /// Largest scene file read, bytes (4 MiB: a scene is a page of TOML; its longest lists, the
 /// scripted actions and the workspace polygon, are a few hundred lines).
@@ -564,24 +551,19 @@ impl Scene {
 
     /// A built-in scene by name.
     pub fn builtin(name: &str) -> Result<Scene, SceneError> {
-        Scene::embedded(BUILTINS, name, "builtin")
-    }
-
-    /// A candidate scene by name (`tap_1..3`, `pt_1..3`).
-    pub fn candidate(name: &str) -> Result<Scene, SceneError> {
-        Scene::embedded(CANDIDATES, name, "candidate")
-    }
-
-    /// The scene `name` of `table`, its origin named `KIND:NAME` in errors.
-    fn embedded(table: &[BuiltinScene], name: &str, kind: &str) -> Result<Scene, SceneError> {
-        let b = table
-            .iter()
-            .find(|b| b.name == name)
-            .ok_or_else(|| SceneError::UnknownScene {
-                name: name.to_string(),
-                known: table.iter().map(|b| b.name).collect::<Vec<_>>().join(", "),
-            })?;
-        Scene::from_toml_str(b.toml, Path::new(&format!("{kind}:{}", b.name)))
+        let b =
+            BUILTINS
+                .iter()
+                .find(|b| b.name == name)
+                .ok_or_else(|| SceneError::UnknownScene {
+                    name: name.to_string(),
+                    known: BUILTINS
+                        .iter()
+                        .map(|b| b.name)
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })?;
+        Scene::from_toml_str(b.toml, Path::new(&format!("builtin:{}", b.name)))
     }
 
     /// A built-in scene name, or else a path to a scene file.

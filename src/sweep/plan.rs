@@ -226,7 +226,7 @@ impl Plan {
             let scene = if as_path.exists() {
                 Scene::load(&as_path.to_string_lossy())
             } else {
-                Scene::load(name).or_else(|e| Scene::candidate(name).map_err(|_| e))
+                Scene::load(name)
             }
             .with_context(|| format!("scene `{name}`"))?;
             scenes.push(scene);

@@ -122,8 +122,9 @@ pub fn match_contours(reference: &Contour, other: &Contour) -> Result<Contour> {
 }
 
 /// `other`, reordered so that its sample `i` is paired with `reference`'s sample `i`, by the
-/// chosen method: [`match_contours`] for [`ContourMatching::Assignment`], or rank in `v`
-/// (ties by `u`) for [`ContourMatching::ByV`].
+/// chosen method: [`match_contours`] for [`ContourMatching::Assignment`], rank in `v`
+/// (ties by `u`) for [`ContourMatching::ByV`], or the nearest sample of `other` (the first of
+/// equally near ones; a sample may be taken more than once) for [`ContourMatching::Nearest`].
 pub fn pair_contours(
     reference: &Contour,
     other: &Contour,
@@ -149,6 +150,23 @@ pub fn pair_contours(
                 out[ri] = other.points_px[oi];
             }
             Ok(Contour::new(out))
+        }
+        ContourMatching::Nearest => {
+            check_pair(reference, other)?;
+            let nearest = |p: &[f64; 2]| {
+                other
+                    .points_px
+                    .iter()
+                    .copied()
+                    .fold((f64::INFINITY, *p), |(best, q), o| {
+                        let d = dist(*p, o);
+                        if d < best { (d, o) } else { (best, q) }
+                    })
+                    .1
+            };
+            Ok(Contour::new(
+                reference.points_px.iter().map(nearest).collect(),
+            ))
         }
     }
 }
