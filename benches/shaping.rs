@@ -110,6 +110,10 @@ fn run(name: &str) -> Result<(), Box<dyn std::error::Error>> {
         (stats.dynamic_grain_steps - stats0.dynamic_grain_steps) as f64 / steps.max(1) as f64,
         (stats.kinematic_steps - stats0.kinematic_steps) as f64 / n
     );
+    println!(
+        "Rapier's split: {}",
+        stats.rapier_stages.since(&stats0.rapier_stages).shares()
+    );
     let mut legs: BTreeMap<String, [f64; 5]> = BTreeMap::new();
     let mut acted = 0;
     for it in summary.iterations.iter() {

@@ -28,6 +28,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     run_action(&mut w, &push, &ScriptParams::from_robot(&scene.robot))?;
     let wall = t.elapsed().as_secs_f64();
     let s = w.stats();
+    let st = s.rapier_stages.since(&before.rapier_stages);
+    println!(
+        "Rapier's split over the push's {} physics steps: {}",
+        st.steps,
+        st.shares()
+    );
     let steps = s.physics_steps - before.physics_steps;
     println!(
         "push: {wall:.2} s wall for {:.2} s simulated; {steps} physics steps ({:.1} ms/step), {} kinematic; \

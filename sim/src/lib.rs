@@ -23,4 +23,4 @@ pub use material::{SandMaterial, SimConfig};
 pub use tool::{ToolCommand, ToolLimits, ToolPose, ToolShape, ToolState};
 pub use truth::{GrainCount, Heightmap};
 pub use view::{GrainsView, SandboxView, SceneView, ToolBox, ToolPart};
-pub use world::{SandWorld, StepInfo, WorldBuilder, WorldStats};
+pub use world::{RapierStages, SandWorld, StepInfo, WorldBuilder, WorldStats};

@@ -66,9 +66,11 @@ fn row_stream(seed: u64, frame: u64, v: usize) -> u64 {
 
 /// A zero-mean, close-to-Gaussian draw from one 32-bit hash: the sum of its four bytes less
 /// their mean (Irwin-Hall, n = 4: mean 510, std [`IRWIN_HALL_STD`]); no transcendental
-/// function.
-fn noise_sum(h: u32) -> i64 {
-    i64::from((h & 255) + ((h >> 8) & 255) + ((h >> 16) & 255) + (h >> 24)) - 510
+/// function. The bytes are summed two lanes at a time.
+#[inline(always)]
+fn noise_sum(h: u32) -> i32 {
+    let pairs = (h & 0x00ff_00ff) + ((h >> 8) & 0x00ff_00ff);
+    ((pairs & 0xffff) + (pairs >> 16)) as i32 - 510
 }
 
 /// Std of [`noise_sum`]: `sqrt(4 (256^2 - 1) / 12)`.
@@ -81,6 +83,14 @@ const HALF: i64 = 1 << (FRAC_BITS - 1);
 /// Applies `effects` to `image` in place: gains, then the blur (the pixel and its 4
 /// neighbours, the border replicated), then the noise, then rounding to 8 bits. `scratch`
 /// keeps the unblurred frame between calls.
+///
+/// Why it is laid out this way: it runs on every frame the controller sees, and each row's
+/// noise is one serial xorshift chain (three draws a pixel) whose latency, more than its
+/// arithmetic, bounds the loop. The draws of [`NOISE_LANES`] rows are therefore made in
+/// lockstep (the chains overlap in the pipeline) into a buffer, and the blur and rounding then
+/// run over whole rows in the narrowest exact integer types, without a branch per pixel.
+/// Every value is that of the per-pixel loop (the unit test
+/// `the_optimised_loop_matches_the_per_pixel_one_bit_for_bit` checks it).
 pub(crate) fn apply(
     effects: &CameraEffects,
     draw: &FrameDraw,
@@ -98,53 +108,187 @@ pub(crate) fn apply(
     scratch.extend_from_slice(image.as_raw());
     let src: &[u8] = scratch;
     let [centre, edge] = effects.blur_weights();
-    let fixed = |x: f32| (f64::from(x) * ONE as f64).round() as i64;
-    let (centre_fx, edge_fx) = (fixed(centre), fixed(edge));
     let gains_fx = draw.gains.map(fixed);
-    let noise_dn = effects.noise_std_dn;
-    // Per unit of `noise_sum`: `noise_dn / 147.8` (its std), in fixed point.
-    let noise_fx = fixed(noise_dn / IRWIN_HALL_STD);
-    let (seed, frame) = (effects.seed, draw.frame_index);
+    let k = Kernel {
+        centre_fx: fixed(centre),
+        edge_fx: fixed(edge),
+        noise_fx: fixed(effects.noise_std_dn / IRWIN_HALL_STD),
+        gains_narrow: gains_fx.iter().all(|g| (0..16 * ONE).contains(g)),
+    };
     let stride = 3 * w;
+    // Each channel's gain at each position of a row (the gains repeat every 3 values).
+    let row_gains: Vec<i64> = (0..stride).map(|j| gains_fx[j % 3]).collect();
+    let noisy = effects.noise_std_dn > 0.0;
+    let (seed, frame) = (effects.seed, draw.frame_index);
     image
         .as_mut()
         .par_chunks_mut(stride * ROWS_PER_TASK)
         .enumerate()
         .for_each(|(t, rows)| {
-            for (k, row) in rows.chunks_exact_mut(stride).enumerate() {
-                let v = t * ROWS_PER_TASK + k;
-                let mid = &src[v * stride..(v + 1) * stride];
-                let up = &src[v.saturating_sub(1) * stride..][..stride];
-                let down = &src[(v + 1).min(h - 1) * stride..][..stride];
-                let mut stream = row_stream(seed, frame, v);
-                for (u, px) in row.chunks_exact_mut(3).enumerate() {
-                    let i = 3 * u;
-                    let left = if u > 0 { i - 3 } else { i };
-                    let right = if u + 1 < w { i + 3 } else { i };
-                    let hash = if noise_dn > 0.0 {
-                        [0; 3].map(|_| xorshift64star(&mut stream))
-                    } else {
-                        [NOISE_FREE_HASH; 3]
+            let mut noise = vec![0i32; NOISE_LANES * stride];
+            for (g, group) in rows.chunks_mut(stride * NOISE_LANES).enumerate() {
+                let v0 = t * ROWS_PER_TASK + g * NOISE_LANES;
+                let lanes = group.len() / stride;
+                if noisy {
+                    fill_noise(seed, frame, v0, lanes, &mut noise);
+                }
+                for (l, row) in group.chunks_exact_mut(stride).enumerate() {
+                    let v = v0 + l;
+                    let rows = Rows {
+                        mid: &src[v * stride..(v + 1) * stride],
+                        up: &src[v.saturating_sub(1) * stride..][..stride],
+                        down: &src[(v + 1).min(h - 1) * stride..][..stride],
+                        noise: &noise[l * stride..(l + 1) * stride],
+                        gains: &row_gains,
                     };
-                    for c in 0..3 {
-                        let j = i + c;
-                        let neighbours = i64::from(mid[left + c])
-                            + i64::from(mid[right + c])
-                            + i64::from(up[j])
-                            + i64::from(down[j]);
-                        // Fixed point, 16 fractional bits: exact integer arithmetic.
-                        let blurred = centre_fx * i64::from(mid[j]) + edge_fx * neighbours;
-                        let x =
-                            ((blurred * gains_fx[c]) >> FRAC_BITS) + noise_fx * noise_sum(hash[c]);
-                        px[c] = ((x + HALF) >> FRAC_BITS).clamp(0, 255) as u8;
-                    }
+                    k.row(&rows, row);
                 }
             }
         });
 }
 
-/// A hash whose [`noise_sum`] is 0 (its four bytes sum to 510).
-const NOISE_FREE_HASH: u32 = 0x7f7f_8080;
+/// Rows whose noise streams are drawn in lockstep.
+const NOISE_LANES: usize = 4;
+const _: () = assert!(NOISE_LANES == 4, "fill_noise draws four rows at a time");
+
+/// Fills `noise` (row-major, [`NOISE_LANES`] rows of one row's values each) with the
+/// [`noise_sum`] draws of rows `v0..v0 + lanes`, each from its own stream, in the order the
+/// values lie in the row.
+fn fill_noise(seed: u64, frame: u64, v0: usize, lanes: usize, noise: &mut [i32]) {
+    let stride = noise.len() / NOISE_LANES;
+    // Rows past the image's end draw from a placeholder stream that nothing reads.
+    let mut streams = [1u64; NOISE_LANES];
+    for (l, s) in streams.iter_mut().enumerate().take(lanes) {
+        *s = row_stream(seed, frame, v0 + l);
+    }
+    let (n0, rest) = noise.split_at_mut(stride);
+    let (n1, rest) = rest.split_at_mut(stride);
+    let (n2, n3) = rest.split_at_mut(stride);
+    for (((a, b), c), d) in n0.iter_mut().zip(n1).zip(n2).zip(n3) {
+        *a = noise_sum(xorshift64star(&mut streams[0]));
+        *b = noise_sum(xorshift64star(&mut streams[1]));
+        *c = noise_sum(xorshift64star(&mut streams[2]));
+        *d = noise_sum(xorshift64star(&mut streams[3]));
+    }
+}
+
+/// A value in the effects' fixed point.
+fn fixed(x: f32) -> i64 {
+    (f64::from(x) * ONE as f64).round() as i64
+}
+
+/// The blur weights and noise scale in fixed point.
+struct Kernel {
+    centre_fx: i64,
+    edge_fx: i64,
+    /// Per unit of [`noise_sum`]: `noise_std_dn / 147.8` (its std).
+    noise_fx: i64,
+    /// Whether every gain lies in [0, 16) (a condition of [`NarrowKernel`]).
+    gains_narrow: bool,
+}
+
+/// What one output row reads: the unblurred row, the rows above and below (replicated at the
+/// border), its noise draws and its per-value gains.
+struct Rows<'a> {
+    mid: &'a [u8],
+    up: &'a [u8],
+    down: &'a [u8],
+    noise: &'a [i32],
+    gains: &'a [i64],
+}
+
+/// [`Kernel`] in the narrowest types that give the same values: blur weights in [0, 1] (a
+/// blurred value is then below 1276 * 2^16 < 2^27, a `u32`), gains in [0, 16) (the gained
+/// value, a `u64` product, is below 2^31) and a noise term below 2^24 in magnitude (an `i32`).
+struct NarrowKernel {
+    centre_fx: u32,
+    edge_fx: u32,
+    noise_fx: i32,
+}
+
+impl NarrowKernel {
+    #[inline(always)]
+    fn value(&self, centre: u32, neighbours: u32, gain: u32, noise: i32) -> u8 {
+        let blurred = self.centre_fx * centre + self.edge_fx * neighbours;
+        let gained = ((u64::from(blurred) * u64::from(gain)) >> FRAC_BITS) as i32;
+        let x = gained + self.noise_fx * noise;
+        ((x + HALF as i32) >> FRAC_BITS).clamp(0, 255) as u8
+    }
+}
+
+impl Kernel {
+    /// The kernel in 32-bit arithmetic, when that gives the same values ([`NarrowKernel`]).
+    fn narrow(&self) -> Option<NarrowKernel> {
+        if !self.gains_narrow {
+            return None;
+        }
+        let weight = |w: i64| u32::try_from(w).ok().filter(|&w| i64::from(w) <= ONE);
+        Some(NarrowKernel {
+            centre_fx: weight(self.centre_fx)?,
+            edge_fx: weight(self.edge_fx)?,
+            // |noise_sum| <= 510 < 2^9.
+            noise_fx: i32::try_from(self.noise_fx)
+                .ok()
+                .filter(|n| n.unsigned_abs() < 1 << 15)?,
+        })
+    }
+
+    /// One value: blurred (fixed point, 16 fractional bits: exact integer arithmetic), gained,
+    /// noised, rounded to 8 bits.
+    #[inline(always)]
+    fn value(&self, centre: u8, neighbours: i64, gain: i64, noise: i32) -> u8 {
+        let blurred = self.centre_fx * i64::from(centre) + self.edge_fx * neighbours;
+        let x = ((blurred * gain) >> FRAC_BITS) + self.noise_fx * i64::from(noise);
+        ((x + HALF) >> FRAC_BITS).clamp(0, 255) as u8
+    }
+
+    /// The value at `j` with the border replicated (the row's first and last pixels).
+    fn value_at(&self, r: &Rows<'_>, j: usize) -> u8 {
+        let stride = r.mid.len();
+        let left = if j >= 3 { j - 3 } else { j };
+        let right = if j + 3 < stride { j + 3 } else { j };
+        let neighbours = i64::from(r.mid[left])
+            + i64::from(r.mid[right])
+            + i64::from(r.up[j])
+            + i64::from(r.down[j]);
+        self.value(r.mid[j], neighbours, r.gains[j], r.noise[j])
+    }
+
+    fn row(&self, r: &Rows<'_>, out: &mut [u8]) {
+        let stride = out.len();
+        if stride < 9 {
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = self.value_at(r, j);
+            }
+            return;
+        }
+        // The first and last pixel replicate the border; every other value reads its left
+        // and right neighbours 3 values away.
+        for j in (0..3).chain(stride - 3..stride) {
+            out[j] = self.value_at(r, j);
+        }
+        let inner = 3..stride - 3;
+        let it = out[inner.clone()]
+            .iter_mut()
+            .zip(&r.mid[inner.clone()])
+            .zip(r.mid[..stride - 6].iter().zip(&r.mid[6..]))
+            .zip(r.up[inner.clone()].iter().zip(&r.down[inner.clone()]))
+            .zip(r.gains[inner.clone()].iter().zip(&r.noise[inner]));
+        if let Some(k) = self.narrow() {
+            // The same values in narrower arithmetic (see `NarrowKernel`): fewer 64-bit products.
+            for ((((o, &c), (&left, &right)), (&up, &down)), (&gain, &noise)) in it {
+                let neighbours =
+                    u32::from(left) + u32::from(right) + u32::from(up) + u32::from(down);
+                *o = k.value(u32::from(c), neighbours, gain as u32, noise);
+            }
+            return;
+        }
+        for ((((o, &c), (&left, &right)), (&up, &down)), (&gain, &noise)) in it {
+            let neighbours = i64::from(left) + i64::from(right) + i64::from(up) + i64::from(down);
+            *o = self.value(c, neighbours, gain, noise);
+        }
+    }
+}
 
 /// Rows per parallel task (small enough to balance two cores, large enough to amortise).
 const ROWS_PER_TASK: usize = 16;
@@ -153,13 +297,93 @@ const ROWS_PER_TASK: usize = 16;
 mod tests {
     use super::*;
 
+    /// A hash whose [`noise_sum`] is 0 (its four bytes sum to 510).
+    const NOISE_FREE_HASH: u32 = 0x7f7f_8080;
+
+    /// The per-pixel loop the optimised [`apply`] must reproduce bit for bit.
+    fn reference_apply(effects: &CameraEffects, draw: &FrameDraw, image: &mut RgbImage) {
+        if !effects.any() {
+            return;
+        }
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let src = image.as_raw().clone();
+        let [centre, edge] = effects.blur_weights();
+        let (centre_fx, edge_fx) = (fixed(centre), fixed(edge));
+        let gains_fx = draw.gains.map(fixed);
+        let noise_dn = effects.noise_std_dn;
+        let noise_fx = fixed(noise_dn / IRWIN_HALL_STD);
+        let stride = 3 * w;
+        for (v, row) in image.as_mut().chunks_exact_mut(stride).enumerate() {
+            let mid = &src[v * stride..(v + 1) * stride];
+            let up = &src[v.saturating_sub(1) * stride..][..stride];
+            let down = &src[(v + 1).min(h - 1) * stride..][..stride];
+            let mut stream = row_stream(effects.seed, draw.frame_index, v);
+            for (u, px) in row.chunks_exact_mut(3).enumerate() {
+                let i = 3 * u;
+                let left = if u > 0 { i - 3 } else { i };
+                let right = if u + 1 < w { i + 3 } else { i };
+                let hash = if noise_dn > 0.0 {
+                    [0; 3].map(|_| xorshift64star(&mut stream))
+                } else {
+                    [NOISE_FREE_HASH; 3]
+                };
+                for c in 0..3 {
+                    let j = i + c;
+                    let neighbours = i64::from(mid[left + c])
+                        + i64::from(mid[right + c])
+                        + i64::from(up[j])
+                        + i64::from(down[j]);
+                    let blurred = centre_fx * i64::from(mid[j]) + edge_fx * neighbours;
+                    let x = ((blurred * gains_fx[c]) >> FRAC_BITS)
+                        + noise_fx * i64::from(noise_sum(hash[c]));
+                    px[c] = ((x + HALF) >> FRAC_BITS).clamp(0, 255) as u8;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_optimised_loop_matches_the_per_pixel_one_bit_for_bit() {
+        // Odd sizes (a partial group of noise rows, a partial task, 1- and 2-pixel rows),
+        // gains above and below 1, with and without noise and blur.
+        let sizes = [(640, 480), (37, 21), (1, 5), (2, 1), (3, 19), (5, 4)];
+        let mut scratch = Vec::new();
+        for (n, &(w, h)) in sizes.iter().enumerate() {
+            let img = RgbImage::from_fn(w, h, |u, v| {
+                let x = u.wrapping_mul(2_654_435_761) ^ v.wrapping_mul(40_503);
+                image::Rgb([x as u8, (x >> 8) as u8, (x >> 16) as u8])
+            });
+            for effects in [
+                CameraEffects::realsense(n as u64 + 1),
+                CameraEffects {
+                    noise_std_dn: 0.0,
+                    ..CameraEffects::realsense(3)
+                },
+                CameraEffects {
+                    blur_sigma_px: 0.0,
+                    noise_std_dn: 9.0,
+                    exposure_jitter: 0.2,
+                    ..CameraEffects::realsense(4)
+                },
+            ] {
+                for frame in [0, 7, 1_000_003] {
+                    let draw = frame_draw(&effects, frame);
+                    let (mut fast, mut slow) = (img.clone(), img.clone());
+                    apply(&effects, &draw, &mut fast, &mut scratch);
+                    reference_apply(&effects, &draw, &mut slow);
+                    assert!(fast == slow, "{w} x {h}, frame {frame}, {effects:?}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn noise_has_unit_variance_and_zero_mean_per_std() {
         let n = 200_000u32;
         let (mut s, mut s2) = (0.0f64, 0.0f64);
         let mut stream = row_stream(7, 3, 0);
         for _ in 0..n {
-            let x = noise_sum(xorshift64star(&mut stream)) as f64 / f64::from(IRWIN_HALL_STD);
+            let x = f64::from(noise_sum(xorshift64star(&mut stream))) / f64::from(IRWIN_HALL_STD);
             s += x;
             s2 += x * x;
         }

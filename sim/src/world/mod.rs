@@ -1,17 +1,19 @@
 //! The sand world: Rapier sets holding a rigid sandbox, cohesive grains and a kinematic tool,
 //! and one `step`. Each other job has its own module: building the sets ([`builder`]), the
 //! per-grain columns (`grains`), the activity window that makes whole experiments affordable
-//! (`activity`), cohesion forces (`forces`), snapshots (`snapshot`) and the scene helpers
-//! shared with the controller ([`workspace`]).
+//! (`activity`), cohesion forces (`forces`), snapshots (`snapshot`), the counters (`stats`)
+//! and the scene helpers shared with the controller ([`workspace`]).
 
 mod activity;
 pub mod builder;
 mod forces;
 mod grains;
 mod snapshot;
+mod stats;
 pub mod workspace;
 
 pub use builder::WorldBuilder;
+pub use stats::{RapierStages, WorldStats};
 pub use workspace::{check_workspace_reachable, home_position_m, sandbox_view, tool_reach_m};
 
 use crate::cohesion::NeighbourGrid;
@@ -24,23 +26,6 @@ use crate::view::{GrainsView, SandboxView, SceneView};
 use grains::Grains;
 use rapier3d::prelude::*;
 use sandservo_scenes::Scene;
-
-/// Counters of what the world did, for benchmarks and reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct WorldStats {
-    /// Steps that ran the physics pipeline.
-    pub physics_steps: u64,
-    /// Steps where no grain was dynamic and only the tool moved.
-    pub kinematic_steps: u64,
-    /// Sum over physics steps of the dynamic grain count (divide by `physics_steps`).
-    pub dynamic_grain_steps: u64,
-    /// Wall time in the activity window's bookkeeping, seconds.
-    pub activity_wall_s: f64,
-    /// Wall time computing cohesion forces, seconds.
-    pub cohesion_wall_s: f64,
-    /// Wall time in Rapier's pipeline step, seconds.
-    pub rapier_wall_s: f64,
-}
 
 /// What one step did.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -163,7 +148,8 @@ impl SandWorld {
         self.time_s
     }
 
-    /// Rapier's own stage timings (profiling only).
+    /// Rapier's own stage timings (profiling only). While they are enabled (the default), each
+    /// step's split is summed into [`WorldStats::rapier_stages`].
     #[doc(hidden)]
     pub fn rapier_counters(&mut self) -> &mut rapier3d::counters::Counters {
         &mut self.physics.physics_pipeline.counters
@@ -305,6 +291,10 @@ impl SandWorld {
             let t0 = std::time::Instant::now();
             self.physics.step();
             self.stats.rapier_wall_s += t0.elapsed().as_secs_f64();
+            let counters = &self.physics.physics_pipeline.counters;
+            if counters.enabled() {
+                self.stats.rapier_stages.add(counters);
+            }
             self.refresh_dynamic_state();
             self.grid_stale = true;
             self.stats.physics_steps += 1;

@@ -21,7 +21,7 @@ struct SnapshotData {
     stats: WorldStats,
 }
 
-const SNAPSHOT_VERSION: u32 = 2;
+const SNAPSHOT_VERSION: u32 = 3;
 
 #[derive(serde::Serialize)]
 struct SnapshotDataRef<'a> {
