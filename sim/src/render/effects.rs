@@ -50,6 +50,7 @@ fn splitmix64(mut z: u64) -> u64 {
 /// One step of xorshift64* (Vigna 2016): the next state and 32 good bits. Each row of a
 /// frame draws its noise from its own stream, seeded by `(seed, frame, row)`: one shift-xor
 /// and one multiply per channel instead of a hash per pixel.
+#[inline(always)]
 fn xorshift64star(state: &mut u64) -> u32 {
     let mut x = *state;
     x ^= x >> 12;
@@ -118,6 +119,11 @@ pub(crate) fn apply(
     let stride = 3 * w;
     // Each channel's gain at each position of a row (the gains repeat every 3 values).
     let row_gains: Vec<i64> = (0..stride).map(|j| gains_fx[j % 3]).collect();
+    // The same in 32 bits, read only where every gain fits (`Kernel::narrow`).
+    let row_gains_u32: Vec<u32> = row_gains
+        .iter()
+        .map(|&g| u32::try_from(g).unwrap_or(0))
+        .collect();
     let noisy = effects.noise_std_dn > 0.0;
     let (seed, frame) = (effects.seed, draw.frame_index);
     image
@@ -140,6 +146,7 @@ pub(crate) fn apply(
                         down: &src[(v + 1).min(h - 1) * stride..][..stride],
                         noise: &noise[l * stride..(l + 1) * stride],
                         gains: &row_gains,
+                        gains_u32: &row_gains_u32,
                     };
                     k.row(&rows, row);
                 }
@@ -147,28 +154,50 @@ pub(crate) fn apply(
         });
 }
 
-/// Rows whose noise streams are drawn in lockstep.
-const NOISE_LANES: usize = 4;
-const _: () = assert!(NOISE_LANES == 4, "fill_noise draws four rows at a time");
+/// Rows whose noise streams are drawn in lockstep (one vector lane each).
+const NOISE_LANES: usize = 8;
+const _: () = assert!(
+    ROWS_PER_TASK.is_multiple_of(NOISE_LANES),
+    "a task's rows split into whole groups of noise rows"
+);
 
 /// Fills `noise` (row-major, [`NOISE_LANES`] rows of one row's values each) with the
 /// [`noise_sum`] draws of rows `v0..v0 + lanes`, each from its own stream, in the order the
 /// values lie in the row.
 fn fill_noise(seed: u64, frame: u64, v0: usize, lanes: usize, noise: &mut [i32]) {
-    let stride = noise.len() / NOISE_LANES;
     // Rows past the image's end draw from a placeholder stream that nothing reads.
     let mut streams = [1u64; NOISE_LANES];
     for (l, s) in streams.iter_mut().enumerate().take(lanes) {
         *s = row_stream(seed, frame, v0 + l);
     }
-    let (n0, rest) = noise.split_at_mut(stride);
-    let (n1, rest) = rest.split_at_mut(stride);
-    let (n2, n3) = rest.split_at_mut(stride);
-    for (((a, b), c), d) in n0.iter_mut().zip(n1).zip(n2).zip(n3) {
-        *a = noise_sum(xorshift64star(&mut streams[0]));
-        *b = noise_sum(xorshift64star(&mut streams[1]));
-        *c = noise_sum(xorshift64star(&mut streams[2]));
-        *d = noise_sum(xorshift64star(&mut streams[3]));
+    draw_lanes(&mut streams, noise);
+}
+
+/// Values drawn per lane before they are copied out to their rows.
+const NOISE_BLOCK: usize = 64;
+
+/// The loop of [`fill_noise`]: every stream advances once per value, all lanes together.
+/// Compiled also for AVX-512 (whose 64-bit multiply serves xorshift64*) and AVX2, chosen at
+/// run time; the draws land in a small lane-interleaved block (whole-vector stores) that is
+/// then copied out row by row.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2"))]
+fn draw_lanes(streams: &mut [u64; NOISE_LANES], noise: &mut [i32]) {
+    let stride = noise.len() / NOISE_LANES;
+    let mut block = [[0i32; NOISE_LANES]; NOISE_BLOCK];
+    let mut j0 = 0;
+    while j0 < stride {
+        let n = NOISE_BLOCK.min(stride - j0);
+        for values in block.iter_mut().take(n) {
+            for (value, s) in values.iter_mut().zip(streams.iter_mut()) {
+                *value = noise_sum(xorshift64star(s));
+            }
+        }
+        for (l, row) in noise.chunks_exact_mut(stride).enumerate() {
+            for (out, values) in row[j0..j0 + n].iter_mut().zip(&block) {
+                *out = values[l];
+            }
+        }
+        j0 += n;
     }
 }
 
@@ -195,6 +224,8 @@ struct Rows<'a> {
     down: &'a [u8],
     noise: &'a [i32],
     gains: &'a [i64],
+    /// The gains as `u32` (valid where [`Kernel::narrow`] is `Some`).
+    gains_u32: &'a [u32],
 }
 
 /// [`Kernel`] in the narrowest types that give the same values: blur weights in [0, 1] (a
@@ -207,12 +238,47 @@ struct NarrowKernel {
 }
 
 impl NarrowKernel {
+    /// [`Kernel::value`] in 32-bit integers. The gain product `blurred * gain >> 16` (up to
+    /// 2^47 before the shift) is split into 16-bit halves, `blurred = bh 2^16 + bl` and
+    /// `gain = gh 2^16 + gl`: the terms `blurred gh 2^16` and `bh gl 2^16` shift out exactly,
+    /// and `bl gl < 2^32`, so the floor is the same and no 64-bit product is needed (none
+    /// exists in the vector units this loop is compiled for).
     #[inline(always)]
     fn value(&self, centre: u32, neighbours: u32, gain: u32, noise: i32) -> u8 {
         let blurred = self.centre_fx * centre + self.edge_fx * neighbours;
-        let gained = ((u64::from(blurred) * u64::from(gain)) >> FRAC_BITS) as i32;
+        let (bh, bl) = (blurred >> FRAC_BITS, blurred & 0xffff);
+        let (gh, gl) = (gain >> FRAC_BITS, gain & 0xffff);
+        let gained = (blurred * gh + bh * gl + ((bl * gl) >> FRAC_BITS)) as i32;
         let x = gained + self.noise_fx * noise;
         ((x + HALF as i32) >> FRAC_BITS).clamp(0, 255) as u8
+    }
+}
+
+/// The inputs of a run of [`NarrowKernel`] values, each slice as long as the output: the
+/// unblurred value, its left and right neighbours 3 values away, the values above and below,
+/// the gains and the noise draws.
+struct NarrowRow<'a> {
+    centre: &'a [u8],
+    left: &'a [u8],
+    right: &'a [u8],
+    up: &'a [u8],
+    down: &'a [u8],
+    gains: &'a [u32],
+    noise: &'a [i32],
+}
+
+/// [`NarrowKernel::value`] over a run of values. Compiled also for AVX2 and chosen at run
+/// time: the loop has no branch and no 64-bit product, so it vectorises 8 values wide.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512bw+avx512vl", "x86_64+avx2"))]
+fn narrow_values(k: &NarrowKernel, r: NarrowRow<'_>, out: &mut [u8]) {
+    let n = out.len();
+    // Equal lengths up front: the loop then has no bounds check to stop vectorisation.
+    let (c, l, rt) = (&r.centre[..n], &r.left[..n], &r.right[..n]);
+    let (up, down) = (&r.up[..n], &r.down[..n]);
+    let (gains, noise) = (&r.gains[..n], &r.noise[..n]);
+    for j in 0..n {
+        let neighbours = u32::from(l[j]) + u32::from(rt[j]) + u32::from(up[j]) + u32::from(down[j]);
+        out[j] = k.value(u32::from(c[j]), neighbours, gains[j], noise[j]);
     }
 }
 
@@ -268,21 +334,29 @@ impl Kernel {
             out[j] = self.value_at(r, j);
         }
         let inner = 3..stride - 3;
+        if let Some(k) = self.narrow() {
+            // The same values in narrower arithmetic (see `NarrowKernel`), vectorised.
+            narrow_values(
+                &k,
+                NarrowRow {
+                    centre: &r.mid[inner.clone()],
+                    left: &r.mid[..stride - 6],
+                    right: &r.mid[6..],
+                    up: &r.up[inner.clone()],
+                    down: &r.down[inner.clone()],
+                    gains: &r.gains_u32[inner.clone()],
+                    noise: &r.noise[inner.clone()],
+                },
+                &mut out[inner],
+            );
+            return;
+        }
         let it = out[inner.clone()]
             .iter_mut()
             .zip(&r.mid[inner.clone()])
             .zip(r.mid[..stride - 6].iter().zip(&r.mid[6..]))
             .zip(r.up[inner.clone()].iter().zip(&r.down[inner.clone()]))
             .zip(r.gains[inner.clone()].iter().zip(&r.noise[inner]));
-        if let Some(k) = self.narrow() {
-            // The same values in narrower arithmetic (see `NarrowKernel`): fewer 64-bit products.
-            for ((((o, &c), (&left, &right)), (&up, &down)), (&gain, &noise)) in it {
-                let neighbours =
-                    u32::from(left) + u32::from(right) + u32::from(up) + u32::from(down);
-                *o = k.value(u32::from(c), neighbours, gain as u32, noise);
-            }
-            return;
-        }
         for ((((o, &c), (&left, &right)), (&up, &down)), (&gain, &noise)) in it {
             let neighbours = i64::from(left) + i64::from(right) + i64::from(up) + i64::from(down);
             *o = self.value(c, neighbours, gain, noise);
@@ -364,6 +438,16 @@ mod tests {
                     noise_std_dn: 9.0,
                     exposure_jitter: 0.2,
                     ..CameraEffects::realsense(4)
+                },
+                // Gains of several units (the 32-bit kernel's split product with a high
+                // half), and past 16 in some frames (the 64-bit kernel).
+                CameraEffects {
+                    exposure_jitter: 1.5,
+                    ..CameraEffects::realsense(5)
+                },
+                CameraEffects {
+                    exposure_jitter: 5.0,
+                    ..CameraEffects::realsense(6)
                 },
             ] {
                 for frame in [0, 7, 1_000_003] {

@@ -14,6 +14,10 @@ use super::{SandWorld, dist2};
 use crate::tool::ToolState;
 use rapier3d::prelude::*;
 
+/// The shell's reach: a frozen grain keeps its collider while its centre lies within this many
+/// grain radii of a dynamic grain's (contact, 2 radii, plus more than a step's travel).
+const SHELL_RADII: f32 = 3.0;
+
 impl SandWorld {
     pub(super) fn set_dynamic(&mut self, i: usize, on: bool) {
         if self.grains.is_dynamic(i) == on {
@@ -44,12 +48,17 @@ impl SandWorld {
             .collect()
     }
 
-    pub(super) fn update_activity(&mut self, next: &ToolState) {
+    /// Updates which grains are dynamic for the step to `next`, and returns which grains'
+    /// colliders the step needs (the shell, for [`SandWorld::apply_shell`]): the dynamic
+    /// grains and the frozen ones within reach of one. The shell is marked in the same pass
+    /// over the dynamic grains' neighbours as the wake-ups (one walk of the neighbour grid
+    /// instead of two), then completed around the grains that pass woke.
+    pub(super) fn update_activity(&mut self, next: &ToolState) -> Vec<bool> {
         if self.config.all_dynamic {
             for i in 0..self.grains.len() {
                 self.set_dynamic(i, true);
             }
-            return;
+            return vec![true; self.grains.len()];
         }
         let m = self.config.activity_margin_m as f32;
         // The next pose is one step (< 2 mm) from the current one: the margin covers the sweep.
@@ -137,10 +146,13 @@ impl SandWorld {
         }
         // Wake frozen grains next to fast grains (slides propagate) and frozen grains that a
         // dynamic grain presses into (a compression front propagates: a frozen grain is a rigid
-        // obstacle only while nothing loads it).
+        // obstacle only while nothing loads it). The same walk marks the shell: every grain
+        // within `SHELL_RADII` radii of a dynamic one.
         let r = self.material.grain_radius_m as f32;
         let reach2 = (2.0 * r + self.material.cohesion_gap_m() as f32 + 0.2 * r).powi(2);
         let pressed2 = (2.0 * r * (1.0 - self.config.wake_overlap_ratio as f32)).powi(2);
+        let shell2 = (SHELL_RADII * r).powi(2);
+        let mut shell = vec![false; self.grains.len()];
         let mut to_wake = Vec::new();
         for i in 0..self.grains.len() {
             if !self.grains.is_dynamic(i) {
@@ -149,48 +161,47 @@ impl SandWorld {
             let fast = self.grains.speeds_m_per_s()[i] > wake_v;
             let p = self.grains.centers_m()[i];
             self.grid.for_each_near(&p, |j| {
-                if !self.grains.is_dynamic(j) {
-                    let d2 = dist2(&p, &self.grains.centers_m()[j]);
-                    if (fast && d2 < reach2) || d2 < pressed2 {
-                        to_wake.push(j);
-                    }
+                let d2 = dist2(&p, &self.grains.centers_m()[j]);
+                if d2 < shell2 {
+                    shell[j] = true;
+                }
+                if !self.grains.is_dynamic(j) && ((fast && d2 < reach2) || d2 < pressed2) {
+                    to_wake.push(j);
                 }
             });
         }
-        for j in to_wake {
+        for &j in &to_wake {
             self.set_dynamic(j, true);
         }
+        // Every dynamic grain keeps its collider (each also lies within its own reach).
+        for (s, &d) in shell.iter_mut().zip(self.grains.dynamic_flags()) {
+            *s |= d;
+        }
+        // The shell around the grains just woken (a grain woken twice is walked once).
+        to_wake.sort_unstable();
+        to_wake.dedup();
+        for j in to_wake {
+            let p = self.grains.centers_m()[j];
+            self.grid.for_each_near(&p, |k| {
+                if dist2(&p, &self.grains.centers_m()[k]) < shell2 {
+                    shell[k] = true;
+                }
+            });
+        }
+        shell
     }
 
     /// Cell of the neighbour grid: wider than the cohesion range, the wake reach and the shell.
     pub(super) fn grid_cell_m(&self) -> f32 {
         let r = self.material.grain_radius_m as f32;
-        (2.0 * r + self.material.cohesion_gap_m() as f32).max(3.0 * r)
+        (2.0 * r + self.material.cohesion_gap_m() as f32).max(SHELL_RADII * r)
     }
 
-    /// Enables the colliders of dynamic grains and of frozen grains within reach of one
-    /// (centre distance < 3 r: contact plus more than a step's travel), disables the rest.
-    /// Uses the grid built at the start of the step.
-    pub(super) fn update_shell(&mut self) {
-        let n = self.grains.len();
-        let mut want = self.grains.dynamic_flags().to_vec();
-        if self.config.all_dynamic {
-            want.iter_mut().for_each(|w| *w = true);
-        } else {
-            let reach2 = (3.0 * self.material.grain_radius_m as f32).powi(2);
-            for i in 0..n {
-                if !self.grains.is_dynamic(i) {
-                    continue;
-                }
-                let p = self.grains.centers_m()[i];
-                self.grid.for_each_near(&p, |j| {
-                    if dist2(&p, &self.grains.centers_m()[j]) < reach2 {
-                        want[j] = true;
-                    }
-                });
-            }
-        }
-        for (i, &w) in want.iter().enumerate() {
+    /// Enables the colliders of the grains in `shell` (from [`SandWorld::update_activity`]:
+    /// dynamic grains and frozen grains within [`SHELL_RADII`] radii of one, contact plus more
+    /// than a step's travel), disables the rest.
+    pub(super) fn apply_shell(&mut self, shell: &[bool]) {
+        for (i, &w) in shell.iter().enumerate() {
             if w != self.grains.is_enabled(i) {
                 if let Some(c) = self.physics.colliders.get_mut(self.grains.colliders()[i]) {
                     c.set_enabled(w);
@@ -203,5 +214,96 @@ impl SandWorld {
     /// Grains whose colliders currently take part in collision detection.
     pub fn enabled_grains(&self) -> usize {
         self.grains.enabled_count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tool::ToolCommand;
+    use crate::{SandMaterial, SandboxView, init};
+    use sandservo_scenes::{InitialSand, MaterialSpec, RegionM};
+
+    /// A settled cohesive bed with the tool just above its front edge.
+    fn small_world() -> SandWorld {
+        let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
+        let initial = InitialSand::FlatBed {
+            region: RegionM {
+                x_m: [-0.06, 0.0],
+                y_m: [-0.03, 0.03],
+            },
+            height_m: 0.015,
+        };
+        let centers = init::grain_centers(&initial, material.grain_radius_m, [0.14, 0.1], 3);
+        let mut w = SandWorld::builder(
+            material,
+            SandboxView {
+                inner_size_m: [0.14, 0.1],
+                wall_height_m: 0.05,
+                wall_thickness_m: 0.01,
+            },
+            &centers,
+        )
+        .seed(3)
+        .tool_start_m([0.03, 0.0, 0.004])
+        .build()
+        .expect("valid world");
+        w.settle(0.3, 1.0).expect("settles");
+        w
+    }
+
+    /// The shell by its definition: the dynamic grains and every grain within `SHELL_RADII`
+    /// radii of one, by brute force over all pairs.
+    fn brute_force_shell(w: &SandWorld) -> Vec<bool> {
+        let c = w.grains.centers_m();
+        let reach2 = (SHELL_RADII * w.material.grain_radius_m as f32).powi(2);
+        (0..c.len())
+            .map(|k| {
+                w.grains.is_dynamic(k)
+                    || (0..c.len()).any(|i| w.grains.is_dynamic(i) && dist2(&c[i], &c[k]) < reach2)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_shell_is_every_grain_within_reach_of_a_dynamic_one() {
+        let mut w = small_world();
+        // Push into the bed's front edge: grains wake, move, press on frozen ones and freeze.
+        w.set_command(ToolCommand::from_world(-0.05, 0.0, 0.0, w.base_yaw_rad))
+            .expect("valid command");
+        let (mut checked, mut woken_steps, mut frozen_in_shell) = (0, 0, 0);
+        for step in 0..120 {
+            if step % 4 == 0 {
+                // What `step` does first, then the check against the definition.
+                let next = w
+                    .tool
+                    .advanced(&w.tool_limits, w.base_yaw_rad, w.config.dt_s);
+                if w.grid_stale {
+                    let cell = w.grid_cell_m();
+                    w.grid.rebuild(w.grains.centers_m(), cell);
+                    w.grid_stale = false;
+                }
+                let before = w.grains.dynamic_count();
+                let shell = w.update_activity(&next);
+                let want = brute_force_shell(&w);
+                assert!(
+                    shell == want,
+                    "step {step}: the shell differs from its definition"
+                );
+                checked += 1;
+                woken_steps += usize::from(w.grains.dynamic_count() > before);
+                frozen_in_shell += shell
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, &s)| s && !w.grains.is_dynamic(i))
+                    .count();
+            }
+            w.step();
+        }
+        assert_eq!(checked, 30);
+        // The check saw both parts of the shell: frozen grains kept in it, and grains woken
+        // by the wake pass (whose neighbourhoods the second walk adds).
+        assert!(frozen_in_shell > 0, "no frozen grain was in the shell");
+        assert!(woken_steps > 0, "no check followed a wake-up");
     }
 }

@@ -275,8 +275,8 @@ impl SandWorld {
             self.grid.rebuild(self.grains.centers_m(), cell);
             self.grid_stale = false;
         }
-        self.update_activity(&next);
-        self.update_shell();
+        let shell = self.update_activity(&next);
+        self.apply_shell(&shell);
         self.stats.activity_wall_s += t0.elapsed().as_secs_f64();
         let dynamic = self.dynamic_grains();
         let pose = tool_pose_world(&next);
