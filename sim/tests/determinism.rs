@@ -5,38 +5,15 @@
 // Bit-exact equality of floats is the contract under test here.
 #![allow(clippy::float_cmp)]
 
-use sandservo_scenes::{InitialSand, MaterialSpec, RegionM, ScriptedAction};
+use sandservo_scenes::{MaterialSpec, ScriptedAction};
 use sandservo_sim::script::{ScriptParams, run_action};
+use sandservo_sim::world::fixtures;
 use sandservo_sim::{
-    SandMaterial, SandWorld, SandboxView, SimConfig, SimError, ToolCommand, ToolShape, init,
+    SandMaterial, SandWorld, SandboxView, SimConfig, SimError, ToolCommand, ToolShape,
 };
 
 fn small_world() -> SandWorld {
-    let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
-    let initial = InitialSand::FlatBed {
-        region: RegionM {
-            x_m: [-0.06, 0.0],
-            y_m: [-0.03, 0.03],
-        },
-        height_m: 0.015,
-    };
-    let centers = init::grain_centers(&initial, material.grain_radius_m, [0.14, 0.1], 3);
-    let mut w = SandWorld::builder(
-        material,
-        SandboxView {
-            inner_size_m: [0.14, 0.1],
-            wall_height_m: 0.05,
-            wall_thickness_m: 0.01,
-        },
-        &centers,
-    )
-    .base_yaw_rad(std::f64::consts::PI)
-    .seed(3)
-    .tool_start_m([0.04, 0.0, 0.06])
-    .build()
-    .expect("valid world");
-    w.settle(0.3, 1.0).expect("settles");
-    w
+    fixtures::small_bed([0.04, 0.0, 0.06], std::f64::consts::PI).expect("the bed builds")
 }
 
 fn push(w: &mut SandWorld) {

@@ -230,7 +230,7 @@ struct Rows<'a> {
 
 /// [`Kernel`] in the narrowest types that give the same values: blur weights in [0, 1] (a
 /// blurred value is then below 1276 * 2^16 < 2^27, a `u32`), gains in [0, 16) (the gained
-/// value, a `u64` product, is below 2^31) and a noise term below 2^24 in magnitude (an `i32`).
+/// value is then below 2^31) and a noise term below 2^24 in magnitude (an `i32`).
 struct NarrowKernel {
     centre_fx: u32,
     edge_fx: u32,
@@ -267,8 +267,9 @@ struct NarrowRow<'a> {
     noise: &'a [i32],
 }
 
-/// [`NarrowKernel::value`] over a run of values. Compiled also for AVX2 and chosen at run
-/// time: the loop has no branch and no 64-bit product, so it vectorises 8 values wide.
+/// [`NarrowKernel::value`] over a run of values. Compiled also for AVX-512 and AVX2 and
+/// chosen at run time: the loop has no branch and no 64-bit product, so it vectorises 16 or 8
+/// values wide.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512bw+avx512vl", "x86_64+avx2"))]
 fn narrow_values(k: &NarrowKernel, r: NarrowRow<'_>, out: &mut [u8]) {
     let n = out.len();

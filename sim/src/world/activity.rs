@@ -221,36 +221,7 @@ impl SandWorld {
 mod tests {
     use super::*;
     use crate::tool::ToolCommand;
-    use crate::{SandMaterial, SandboxView, init};
-    use sandservo_scenes::{InitialSand, MaterialSpec, RegionM};
-
-    /// A settled cohesive bed with the tool just above its front edge.
-    fn small_world() -> SandWorld {
-        let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
-        let initial = InitialSand::FlatBed {
-            region: RegionM {
-                x_m: [-0.06, 0.0],
-                y_m: [-0.03, 0.03],
-            },
-            height_m: 0.015,
-        };
-        let centers = init::grain_centers(&initial, material.grain_radius_m, [0.14, 0.1], 3);
-        let mut w = SandWorld::builder(
-            material,
-            SandboxView {
-                inner_size_m: [0.14, 0.1],
-                wall_height_m: 0.05,
-                wall_thickness_m: 0.01,
-            },
-            &centers,
-        )
-        .seed(3)
-        .tool_start_m([0.03, 0.0, 0.004])
-        .build()
-        .expect("valid world");
-        w.settle(0.3, 1.0).expect("settles");
-        w
-    }
+    use crate::world::fixtures::small_bed;
 
     /// The shell by its definition: the dynamic grains and every grain within `SHELL_RADII`
     /// radii of one, by brute force over all pairs.
@@ -267,7 +238,8 @@ mod tests {
 
     #[test]
     fn the_shell_is_every_grain_within_reach_of_a_dynamic_one() {
-        let mut w = small_world();
+        // The tool just above the bed's front edge, at the push height.
+        let mut w = small_bed([0.03, 0.0, 0.004], 0.0).expect("the bed builds");
         // Push into the bed's front edge: grains wake, move, press on frozen ones and freeze.
         w.set_command(ToolCommand::from_world(-0.05, 0.0, 0.0, w.base_yaw_rad))
             .expect("valid command");

@@ -1,11 +1,13 @@
 //! The sand world: Rapier sets holding a rigid sandbox, cohesive grains and a kinematic tool,
 //! and one `step`. Each other job has its own module: building the sets ([`builder`]), the
 //! per-grain columns (`grains`), the activity window that makes whole experiments affordable
-//! (`activity`), cohesion forces (`forces`), snapshots (`snapshot`), the counters (`stats`)
-//! and the scene helpers shared with the controller ([`workspace`]).
+//! (`activity`), cohesion forces (`forces`), snapshots (`snapshot`), the counters (`stats`),
+//! the scene helpers shared with the controller ([`workspace`]) and small worlds for tests
+//! ([`fixtures`]).
 
 mod activity;
 pub mod builder;
+pub mod fixtures;
 mod forces;
 mod grains;
 mod snapshot;
