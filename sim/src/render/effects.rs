@@ -254,29 +254,20 @@ impl NarrowKernel {
     }
 }
 
-/// The inputs of a run of [`NarrowKernel`] values, each slice as long as the output: the
-/// unblurred value, its left and right neighbours 3 values away, the values above and below,
-/// the gains and the noise draws.
-struct NarrowRow<'a> {
-    centre: &'a [u8],
-    left: &'a [u8],
-    right: &'a [u8],
-    up: &'a [u8],
-    down: &'a [u8],
-    gains: &'a [u32],
-    noise: &'a [i32],
-}
-
-/// [`NarrowKernel::value`] over a run of values. Compiled also for AVX-512 and AVX2 and
-/// chosen at run time: the loop has no branch and no 64-bit product, so it vectorises 16 or 8
-/// values wide.
+/// [`NarrowKernel::value`] over the inner values of row `r` (all but the first and last
+/// pixel's, which replicate the border) into `out`, the whole output row. Compiled also for
+/// AVX-512 and AVX2 and chosen at run time: the loop has no branch and no 64-bit product, so
+/// it vectorises 16 or 8 values wide.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512bw+avx512vl", "x86_64+avx2"))]
-fn narrow_values(k: &NarrowKernel, r: NarrowRow<'_>, out: &mut [u8]) {
+fn narrow_values(k: &NarrowKernel, r: &Rows<'_>, out: &mut [u8]) {
+    let stride = out.len();
+    let inner = 3..stride - 3;
+    let out = &mut out[inner.clone()];
     let n = out.len();
     // Equal lengths up front: the loop then has no bounds check to stop vectorisation.
-    let (c, l, rt) = (&r.centre[..n], &r.left[..n], &r.right[..n]);
-    let (up, down) = (&r.up[..n], &r.down[..n]);
-    let (gains, noise) = (&r.gains[..n], &r.noise[..n]);
+    let (c, l, rt) = (&r.mid[inner.clone()], &r.mid[..n], &r.mid[6..6 + n]);
+    let (up, down) = (&r.up[inner.clone()], &r.down[inner.clone()]);
+    let (gains, noise) = (&r.gains_u32[inner.clone()], &r.noise[inner]);
     for j in 0..n {
         let neighbours = u32::from(l[j]) + u32::from(rt[j]) + u32::from(up[j]) + u32::from(down[j]);
         out[j] = k.value(u32::from(c[j]), neighbours, gains[j], noise[j]);
@@ -337,19 +328,7 @@ impl Kernel {
         let inner = 3..stride - 3;
         if let Some(k) = self.narrow() {
             // The same values in narrower arithmetic (see `NarrowKernel`), vectorised.
-            narrow_values(
-                &k,
-                NarrowRow {
-                    centre: &r.mid[inner.clone()],
-                    left: &r.mid[..stride - 6],
-                    right: &r.mid[6..],
-                    up: &r.up[inner.clone()],
-                    down: &r.down[inner.clone()],
-                    gains: &r.gains_u32[inner.clone()],
-                    noise: &r.noise[inner.clone()],
-                },
-                &mut out[inner],
-            );
+            narrow_values(&k, r, out);
             return;
         }
         let it = out[inner.clone()]

@@ -273,9 +273,10 @@ mod tests {
             w.step();
         }
         assert_eq!(checked, 30);
-        // The check saw both parts of the shell: frozen grains kept in it, and grains woken
-        // by the wake pass (whose neighbourhoods the second walk adds).
+        // The check saw frozen grains kept in the shell and grains becoming dynamic in the
+        // checked calls (the window's and the wake pass's; that the wake pass's neighbourhoods
+        // are needed was checked by dropping its walk, which fails this test).
         assert!(frozen_in_shell > 0, "no frozen grain was in the shell");
-        assert!(woken_steps > 0, "no check followed a wake-up");
+        assert!(woken_steps > 0, "no checked call made a grain dynamic");
     }
 }
