@@ -141,7 +141,11 @@ impl Experiment {
                     self.params.contour.samples
                 );
             }
-            shaper = shaper.with_push_model(Box::new(model));
+            let sha256 = crate::models::model_sha256(self.model.as_deref())
+                .context("hashing the push model")?;
+            shaper = shaper
+                .with_push_model(Box::new(model))
+                .with_push_model_sha256(sha256);
         }
         shaper
             .check_ready()
@@ -158,6 +162,42 @@ impl Checked {
     /// The experiment.
     pub fn experiment(&self) -> &Experiment {
         &self.experiment
+    }
+
+    /// Whether `finished` (a summary read back from the output folder) is this run: the same
+    /// configuration (scene, seed, strategy, selection, termination and budget, and for a
+    /// learned-strategy run the same model) and the same controller parameters. A resumed
+    /// benchmark or `run --resume` reads a finished run back only then; otherwise the error
+    /// names the folder and what differs, so that runs of another set-up are never mixed in.
+    pub fn check_finished(&self, finished: &RunSummary) -> Result<()> {
+        let want = self.config();
+        let mut have = finished.config.clone();
+        let mut want_cmp = want.clone();
+        // The model drives only learned pushes: a maximum or average run is the same run
+        // whichever model was loaded beside it.
+        if want.strategy != PushStrategy::Learned {
+            have.push_model_sha256 = None;
+            want_cmp.push_model_sha256 = None;
+        }
+        let mut differences = differing_fields(&have, &want_cmp)?;
+        // The controller's parameters as the run uses them (the scene's robot applied).
+        let params = self.shaper.params();
+        if finished.params != *params {
+            differences.extend(
+                differing_fields(&finished.params, params)?
+                    .into_iter()
+                    .map(|d| format!("params.{d}")),
+            );
+        }
+        if !differences.is_empty() {
+            bail!(
+                "{} holds a finished run of another set-up ({}): remove it, or choose another \
+                 output folder",
+                self.experiment.out.display(),
+                differences.join("; ")
+            );
+        }
+        Ok(())
     }
 
     /// Runs the loop on the real arm of `arm` toward `desired` into the output folder:
@@ -347,4 +387,37 @@ impl Built {
             collected_triplets,
         })
     }
+}
+
+/// The fields in which `have` and `want` differ, as `path: have (recorded) vs want (asked)`,
+/// compared on their JSON form (nested objects by field).
+fn differing_fields<T: serde::Serialize>(have: &T, want: &T) -> Result<Vec<String>> {
+    fn walk(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+        match (a, b) {
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                let null = serde_json::Value::Null;
+                for k in keys {
+                    let sub = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    walk(
+                        &sub,
+                        x.get(k).unwrap_or(&null),
+                        y.get(k).unwrap_or(&null),
+                        out,
+                    );
+                }
+            }
+            _ if a != b => out.push(format!("{path}: {a} recorded, {b} asked")),
+            _ => {}
+        }
+    }
+    let a = serde_json::to_value(have).context("comparing runs")?;
+    let b = serde_json::to_value(want).context("comparing runs")?;
+    let mut out = Vec::new();
+    walk("", &a, &b, &mut out);
+    Ok(out)
 }

@@ -413,6 +413,7 @@ impl PolicyBench {
             .with_context(|| format!("creating {}", dir.display()))?;
         if let OutputFolder::Finished { .. } = prepare_output_folder(dir, ExistingOutput::Resume)? {
             let (summary, truth) = report::read_run(dir)?;
+            checked.check_finished(&summary)?;
             return Ok((RunRow::new(&summary, truth.as_ref()), true));
         }
         if stop.requested().is_some() {

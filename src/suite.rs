@@ -185,6 +185,10 @@ pub struct SuiteData {
     pub table: Vec<TableRow>,
     /// The paper's findings, compared.
     pub findings: Vec<Finding>,
+    /// The models the learned-strategy runs used (`config.push_model_sha256` of their
+    /// summaries, each once): the learned findings are about these networks.
+    #[serde(default)]
+    pub learned_models: Vec<String>,
 }
 
 fn mean_per_k(runs: &[Vec<f64>]) -> Vec<MeanStd> {
@@ -787,8 +791,21 @@ pub fn write_suite_report(
             aggregate.push((name, mean_per_k(&runs)));
         }
     }
+    let mut learned_models = Vec::new();
+    for cell in bench.cells() {
+        if cell.strategy != PushStrategy::Learned {
+            continue;
+        }
+        let (summary, _) = report::read_run(&bench.cell_dir(&cell))?;
+        if let Some(sha) = summary.config.push_model_sha256
+            && !learned_models.contains(&sha)
+        {
+            learned_models.push(sha);
+        }
+    }
     let data = SuiteData {
         seeds: bench.seeds.clone(),
+        learned_models,
         findings: findings(&curves),
         setups_aggregate: setups_aggregate(&curves),
         curves,

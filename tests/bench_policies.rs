@@ -172,6 +172,32 @@ fn the_table_is_the_mean_of_the_runs_and_a_rerun_reads_them_back() {
     let table_again: Vec<TableRow> =
         serde_json::from_value(json(&out.join("table.json"))).expect("table.json");
     assert_eq!(table_again, table, "{test}: the same table");
+
+    // A rerun with other controller parameters does not read those runs back as its own: it
+    // is refused, naming the folder and the parameter that differs, and nothing is rerun.
+    let params = out.join("nearest.json");
+    std::fs::write(&params, r#"{"push": {"matching": "nearest"}}"#).expect("params file");
+    let other = bench(&out, &["--params", params.to_str().expect("utf-8 path")]);
+    let stderr = String::from_utf8_lossy(&other.stderr);
+    assert!(
+        !other.status.success(),
+        "{test}: other params accepted:\n{stderr}"
+    );
+    assert!(
+        stderr.contains("holds a finished run of another set-up")
+            && stderr.contains("params.push.matching")
+            && stderr.contains("average-s2"),
+        "{test}: the refusal names the folder and the difference:\n{stderr}"
+    );
+    assert_eq!(
+        json(
+            &out.join("push_small")
+                .join("average-s2")
+                .join("summary.json")
+        )["errors"],
+        benched["errors"],
+        "{test}: the finished run is left as it was"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
 

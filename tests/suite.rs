@@ -81,6 +81,8 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
         ],
         "{test}"
     );
+    let shipped_model = sandservo::models::model_sha256(None).expect("the shipped model hashes");
+    assert_eq!(data.learned_models, vec![shipped_model.clone()], "{test}");
     for c in &data.curves {
         assert_eq!(c.runs.len(), 2, "{test}: two seeds");
         for (seed, run) in (1..=2).zip(&c.runs) {
@@ -93,6 +95,24 @@ fn a_small_suite_writes_its_report_with_the_logged_numbers() {
                 "{test}: {} {} seed {seed}",
                 c.scene, c.strategy
             );
+            // The learned runs record which model pushed (the shipped one here); the others
+            // loaded none.
+            let model = json(&dir.join("summary.json"))["config"]["push_model_sha256"].clone();
+            if c.strategy == "learned" {
+                assert_eq!(
+                    model.as_str(),
+                    Some(shipped_model.as_str()),
+                    "{test}: {} seed {seed}",
+                    c.scene
+                );
+                let page = std::fs::read_to_string(dir.join("report.html")).expect("page");
+                assert!(
+                    page.contains(&shipped_model),
+                    "{test}: the page names the model"
+                );
+            } else {
+                assert!(model.is_null(), "{test}: {} {}", c.scene, c.strategy);
+            }
             let truth = json(&dir.join("truth.json"));
             let heights: Vec<f64> =
                 serde_json::from_value(truth["height_rms_mm_per_iteration"].clone())

@@ -221,6 +221,8 @@ pub fn run(args: &Args) -> Result<()> {
     match prepare_output_folder(&out, existing).context("output folder")? {
         OutputFolder::Ready => {}
         OutputFolder::Finished { rule, k } => {
+            let (summary, _) = sandservo::report::read_run(&out)?;
+            checked.check_finished(&summary)?;
             println!(
                 "{} holds a finished run ({rule:?} at k = {k}): nothing to do (--overwrite \
                  reruns it)",

@@ -44,6 +44,10 @@ pub struct RunReportData {
     pub seed: u64,
     /// The protocol's termination rule (`strict`, `relaxed` or `budget`).
     pub termination_rule: String,
+    /// The attached push model's SHA-256 (`summary.json`'s `config.push_model_sha256`), when
+    /// one was loaded.
+    #[serde(default)]
+    pub push_model_sha256: Option<String>,
     /// How the run ended, in words.
     pub termination: String,
     /// `k = 1..K` of the errors.
@@ -122,6 +126,7 @@ impl RunReportData {
             strategy: serde_name(&summary.strategy),
             seed: summary.seed,
             termination_rule: serde_name(&t.rule),
+            push_model_sha256: summary.config.push_model_sha256.clone(),
             termination: format!(
                 "{} at k = {}: {}",
                 serde_name(&summary.termination.rule),

@@ -98,6 +98,11 @@ pub struct RunConfig {
     pub orientation: Orientation,
     /// Termination.
     pub termination: TerminationConfig,
+    /// Which push model was attached ([`Shaper::with_push_model_sha256`]; the CLI records
+    /// the SHA-256 of the model's two files), so that a run folder says which network its
+    /// learned pushes came from. `None`: no model (or a summary written before this field).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub push_model_sha256: Option<String>,
 }
 
 impl RunConfig {
@@ -120,6 +125,7 @@ impl RunConfig {
                 max_iterations: options.max_iterations.unwrap_or(p.max_iterations),
                 keep_going: options.keep_going,
             },
+            push_model_sha256: None,
         }
     }
 
@@ -288,6 +294,13 @@ impl Shaper {
     pub fn with_push_model(mut self, model: Box<dyn PushModel>) -> Self {
         self.push = std::mem::replace(&mut self.push, PushPolicy::new(self.params.policy.clone()))
             .with_model(model);
+        self
+    }
+
+    /// Records the attached push model's identity in the run's configuration (and so in
+    /// `summary.json`).
+    pub fn with_push_model_sha256(mut self, sha256: String) -> Self {
+        self.config.push_model_sha256 = Some(sha256);
         self
     }
 

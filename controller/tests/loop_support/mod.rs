@@ -92,6 +92,7 @@ pub fn config(
             max_iterations,
             keep_going: false,
         },
+        push_model_sha256: None,
     }
 }
 
