@@ -1,7 +1,8 @@
 //! Ctrl-C and SIGTERM stop `sandservo run` cleanly: the arm is stopped, the run folder is
 //! finished (`summary.json` with `termination: interrupted` and the iterations done, complete
 //! `events.jsonl` lines, `truth.json`), and the exit status is 128 + the signal. Also: an
-//! output folder that already holds a run is refused, and replaced with `--overwrite`.
+//! output folder that already holds a run is refused, and replaced with `--overwrite`; `--resume`
+//! keeps a finished run, and refuses one made with other flags.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -198,6 +199,23 @@ fn resume_keeps_a_finished_run_and_does_nothing() {
     assert!(
         t.elapsed() < Duration::from_secs(3),
         "{test}: before any work"
+    );
+    assert_eq!(
+        std::fs::read(out.join("summary.json")).expect("summary.json"),
+        before,
+        "{test}: the finished run is untouched"
+    );
+    // A resume that asks for another run (here a larger budget) is refused, naming what
+    // differs, and the finished run stays as it was.
+    let other = run_command(&out, 2, &["--resume"])
+        .output()
+        .expect("sandservo runs");
+    let stderr = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success(), "{test}: another budget accepted");
+    assert!(
+        stderr.contains("holds a finished run of another set-up")
+            && stderr.contains("termination.max_iterations: 1 recorded, 2 asked"),
+        "{test}: names the difference: {stderr}"
     );
     assert_eq!(
         std::fs::read(out.join("summary.json")).expect("summary.json"),
