@@ -389,8 +389,9 @@ impl Built {
     }
 }
 
-/// The fields in which `have` and `want` differ, as `path: have (recorded) vs want (asked)`,
-/// compared on their JSON form (nested objects by field).
+/// The fields in which `have` (the finished run's) and `want` (the asked run's) differ, each
+/// as `path: HAVE recorded, WANT asked`, compared on their JSON form (nested objects field by
+/// field).
 fn differing_fields<T: serde::Serialize>(have: &T, want: &T) -> Result<Vec<String>> {
     fn walk(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
         match (a, b) {
