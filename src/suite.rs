@@ -155,6 +155,9 @@ pub struct Curve {
     pub shape_rms_mm: Vec<Vec<f64>>,
     /// Mean and std over the runs at each `k` (runs that ended earlier do not count there).
     pub mean: Vec<MeanStd>,
+    /// Each run's push model (`config.push_model_sha256`; `None` when it loaded none).
+    #[serde(default)]
+    pub push_models_sha256: Vec<Option<String>>,
 }
 
 /// One of the paper's findings next to the testbed's.
@@ -219,7 +222,10 @@ pub fn curves(bench: &PolicyBench, groups: &BTreeMap<String, Group>) -> Result<V
             height_rms_mm: Vec::new(),
             shape_rms_mm: Vec::new(),
             mean: Vec::new(),
+            push_models_sha256: Vec::new(),
         });
+        c.push_models_sha256
+            .push(summary.config.push_model_sha256.clone());
         c.runs.push(summary.errors);
         let (height, shape) = truth
             .map(|t| (t.height_rms_mm_per_iteration, t.shape_rms_mm_per_iteration))
@@ -791,16 +797,15 @@ pub fn write_suite_report(
             aggregate.push((name, mean_per_k(&runs)));
         }
     }
-    let mut learned_models = Vec::new();
-    for cell in bench.cells() {
-        if cell.strategy != PushStrategy::Learned {
-            continue;
-        }
-        let (summary, _) = report::read_run(&bench.cell_dir(&cell))?;
-        if let Some(sha) = summary.config.push_model_sha256
-            && !learned_models.contains(&sha)
-        {
-            learned_models.push(sha);
+    let learned = serde_name(&PushStrategy::Learned);
+    let mut learned_models: Vec<String> = Vec::new();
+    for sha in curves
+        .iter()
+        .filter(|c| c.strategy == learned)
+        .flat_map(|c| c.push_models_sha256.iter().flatten())
+    {
+        if !learned_models.contains(sha) {
+            learned_models.push(sha.clone());
         }
     }
     let data = SuiteData {
@@ -872,6 +877,7 @@ mod tests {
             runs,
             height_rms_mm: vec![h.to_vec()],
             shape_rms_mm: vec![h.to_vec()],
+            push_models_sha256: vec![None],
         }
     }
 
