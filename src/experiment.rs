@@ -10,6 +10,7 @@
 //!    the report page.
 
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -29,8 +30,21 @@ use sandservo_sim::scenario;
 
 use crate::report::{self, ReportFiles};
 
-/// A set-up shared by the runs of one scene and seed ([`Checked::build_shared`]).
-pub type SharedSetup = std::sync::Mutex<Option<scenario::SceneSetup>>;
+/// A set-up shared by the runs of one scene and seed ([`Checked::build_shared`]), and the
+/// settled bed it may share with other scenes' set-ups.
+#[derive(Debug, Default)]
+pub struct SharedSetup {
+    /// The pair's set-up, made by its first run.
+    pub setup: Mutex<Option<scenario::SceneSetup>>,
+    /// The settled bed, shared with the other pairs whose scenes settle into the same world
+    /// (`scenario::SettledBed::key_for`); `None` when no other pair does.
+    pub bed: Option<Arc<SharedBed>>,
+}
+
+/// A settled bed shared by several (scene, seed) pairs: made by the first set-up that finds
+/// the slot free; a set-up that finds it being made settles its own bed (the same one, bit for
+/// bit) rather than wait, so no core idles on another's settling.
+pub type SharedBed = Mutex<Option<Arc<scenario::SettledBed>>>;
 use crate::truth::{TruthProbe, TruthRecord, truth_probe};
 
 /// A scene name as a folder name: ASCII letters, digits, `-`, `_` and inner `.` kept, anything
@@ -248,13 +262,19 @@ impl Checked {
         let sim = SimConfig::default();
         let prepared = match shared {
             None => scenario::prepare(scene, sim, render),
-            Some(slot) => {
-                let mut setup = slot
+            Some(shared) => {
+                let mut setup = shared
+                    .setup
                     .lock()
                     .unwrap_or_else(std::sync::PoisonError::into_inner);
                 match setup.as_ref() {
                     Some(s) => scenario::prepare_from(scene, sim, render, s),
-                    None => scenario::prepare_with_setup(scene, sim, render).map(|(p, s)| {
+                    None => match shared_bed(shared.bed.as_deref(), scene, sim.clone()) {
+                        Ok(Some(bed)) => scenario::prepare_on_bed(scene, sim, render, &bed),
+                        Ok(None) => scenario::prepare_with_setup(scene, sim, render),
+                        Err(e) => Err(e),
+                    }
+                    .map(|(p, s)| {
                         *setup = Some(s);
                         p
                     }),
@@ -282,6 +302,30 @@ impl Checked {
             setup_wall_secs: t0.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// The settled bed for `scene` from `slot`: the one there, or one settled now and left there
+/// for the other pairs; `None` (settle alone) when there is no slot or another set-up is
+/// settling it right now.
+fn shared_bed(
+    slot: Option<&SharedBed>,
+    scene: &Scene,
+    sim: SimConfig,
+) -> Result<Option<Arc<scenario::SettledBed>>, sandservo_sim::SimError> {
+    let Some(slot) = slot else {
+        return Ok(None);
+    };
+    let mut bed = match slot.try_lock() {
+        Ok(bed) => bed,
+        Err(std::sync::TryLockError::Poisoned(p)) => p.into_inner(),
+        Err(std::sync::TryLockError::WouldBlock) => return Ok(None),
+    };
+    if let Some(b) = bed.as_ref() {
+        return Ok(Some(Arc::clone(b)));
+    }
+    let made = Arc::new(scenario::SettledBed::settle(scene, sim)?);
+    *bed = Some(Arc::clone(&made));
+    Ok(Some(made))
 }
 
 /// Forwards to the folder recorder and tells the caller of each iteration.

@@ -21,9 +21,11 @@ use sandservo_controller::shaping::{
 use sandservo_scenes::{PushStrategy, Scene, TerminationRule};
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::{Experiment, SharedSetup, folder_name};
+use crate::experiment::{Experiment, SharedBed, SharedSetup, folder_name};
 use crate::report::{self, serde_name};
 use crate::truth::TruthRecord;
+use sandservo_sim::SimConfig;
+use sandservo_sim::scenario::SettledBed;
 
 const TABLE_TEMPLATE: &str = include_str!("report/policy_table.html");
 
@@ -67,19 +69,40 @@ pub struct PolicyBench {
 }
 
 /// The set-ups of a benchmark's (scene, seed) pairs, each made by the first cell that needs it
-/// and dropped once the last cell of its pair has taken it. `K` names a pair: the scene's
-/// index and the seed in a benchmark, the scene's digest and the seed in a sweep.
+/// and dropped once the last cell of its pair has taken it, and the settled beds that several
+/// pairs share (the letters of one seed settle into one bed), each dropped once the last pair
+/// sharing it has taken it and its set-ups are gone. `K` names a pair: the scene's index and
+/// the seed in a benchmark, the scene's digest and the seed in a sweep.
 #[derive(Debug)]
 pub struct SetupCache<K = (usize, u64)> {
     slots: std::sync::Mutex<BTreeMap<K, SetupSlot>>,
+    beds: std::sync::Mutex<BTreeMap<String, BedSlot>>,
 }
 
 impl<K> Default for SetupCache<K> {
     fn default() -> Self {
         Self {
             slots: std::sync::Mutex::new(BTreeMap::new()),
+            beds: std::sync::Mutex::new(BTreeMap::new()),
         }
     }
+}
+
+/// A settled bed and how many of the pairs sharing it have yet to take it.
+#[derive(Debug)]
+struct BedSlot {
+    pairs_left: usize,
+    bed: Arc<SharedBed>,
+}
+
+/// Which settled bed a pair's set-up starts from: the bed's key
+/// (`scenario::SettledBed::key_for`) and how many pairs of the benchmark share it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BedShare {
+    /// The bed's key.
+    pub key: String,
+    /// The pairs (scene, seed) whose scenes settle into it.
+    pub pairs: usize,
 }
 
 /// One (scene, seed) pair's set-up and how many of its cells have yet to take it.
@@ -92,14 +115,20 @@ struct SetupSlot {
 impl<K: Ord + Clone> SetupCache<K> {
     /// The slot of the pair `key`; `users` is how many cells the pair has. Every cell of the
     /// pair takes it once, finished or not, so that the last one frees it.
-    pub fn take(&self, key: &K, users: usize) -> Arc<SharedSetup> {
+    ///
+    /// `bed` names the settled bed the pair shares with other pairs (`None`: it settles its
+    /// own); the pair takes the bed once, with its slot.
+    pub fn take(&self, key: &K, users: usize, bed: Option<&BedShare>) -> Arc<SharedSetup> {
         let mut slots = self
             .slots
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         let slot = slots.entry(key.clone()).or_insert_with(|| SetupSlot {
             users_left: users,
-            setup: Arc::new(SharedSetup::default()),
+            setup: Arc::new(SharedSetup {
+                setup: Default::default(),
+                bed: bed.filter(|b| b.pairs > 1).map(|b| self.take_bed(b)),
+            }),
         });
         slot.users_left = slot.users_left.saturating_sub(1);
         let setup = Arc::clone(&slot.setup);
@@ -107,6 +136,25 @@ impl<K: Ord + Clone> SetupCache<K> {
             slots.remove(key);
         }
         setup
+    }
+}
+
+impl<K> SetupCache<K> {
+    fn take_bed(&self, share: &BedShare) -> Arc<SharedBed> {
+        let mut beds = self
+            .beds
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let slot = beds.entry(share.key.clone()).or_insert_with(|| BedSlot {
+            pairs_left: share.pairs,
+            bed: Arc::default(),
+        });
+        slot.pairs_left = slot.pairs_left.saturating_sub(1);
+        let bed = Arc::clone(&slot.bed);
+        if slot.pairs_left == 0 {
+            beds.remove(&share.key);
+        }
+        bed
     }
 }
 
@@ -355,6 +403,29 @@ impl PolicyBench {
         cells
     }
 
+    /// The settled bed a cell's set-up starts from and how many (scene, seed) pairs of the
+    /// benchmark share it; `None` for a pair whose scene cannot be described (its check then
+    /// says why).
+    pub fn bed_share(&self, cell: &Cell) -> Option<BedShare> {
+        let key_of = |scene: usize, seed: u64| {
+            let mut s = self.scenes[scene].clone();
+            s.seed = seed;
+            SettledBed::key_for(&s, &SimConfig::default()).ok()
+        };
+        let key = key_of(cell.scene, cell.seed)?;
+        let mut pairs: Vec<(usize, u64)> = self.cells().iter().map(|c| (c.scene, c.seed)).collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        let sharing = pairs
+            .into_iter()
+            .filter(|&(scene, seed)| key_of(scene, seed).as_deref() == Some(key.as_str()))
+            .count();
+        Some(BedShare {
+            key,
+            pairs: sharing,
+        })
+    }
+
     /// The folder of a cell's run.
     pub fn cell_dir(&self, cell: &Cell) -> PathBuf {
         let strategy = serde_name(&cell.strategy);
@@ -393,7 +464,11 @@ impl PolicyBench {
             .iter()
             .filter(|c| (c.scene, c.seed) == (cell.scene, cell.seed))
             .count();
-        let shared = self.setups.take(&(cell.scene, cell.seed), users);
+        let shared = self.setups.take(
+            &(cell.scene, cell.seed),
+            users,
+            self.bed_share(cell).as_ref(),
+        );
         let experiment = Experiment {
             scene: self.scenes[cell.scene].clone(),
             params: self.params.clone(),
@@ -603,5 +678,40 @@ pub fn csv_field(s: &str) -> String {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
         s.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn share(key: &str, pairs: usize) -> BedShare {
+        BedShare {
+            key: key.into(),
+            pairs,
+        }
+    }
+
+    #[test]
+    fn pairs_sharing_a_bed_get_one_slot_which_goes_with_the_last_of_them() {
+        let cache: SetupCache = SetupCache::default();
+        let letters = share("flat bed, seed 1", 2);
+        // Two cells of the C, one of the E: the C's second cell gets the C's slot back.
+        let c = cache.take(&(0, 1), 2, Some(&letters));
+        let c_again = cache.take(&(0, 1), 2, Some(&letters));
+        assert!(Arc::ptr_eq(&c, &c_again));
+        let e = cache.take(&(1, 1), 1, Some(&letters));
+        let (Some(bed_c), Some(bed_e)) = (&c.bed, &e.bed) else {
+            panic!("both pairs share the bed");
+        };
+        assert!(Arc::ptr_eq(bed_c, bed_e), "one bed for the two letters");
+        assert!(
+            cache.beds.lock().expect("not poisoned").is_empty(),
+            "the last pair took it: the cache holds it no longer"
+        );
+        // A pair whose bed no other pair shares settles its own.
+        let alone = cache.take(&(2, 1), 1, Some(&share("a pile, seed 1", 1)));
+        assert!(alone.bed.is_none());
+        assert!(cache.take(&(3, 1), 1, None).bed.is_none());
     }
 }

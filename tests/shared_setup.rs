@@ -8,7 +8,7 @@ mod common;
 use sandservo::scenes::{Scene, ScriptedAction};
 use sandservo::sim::SimConfig;
 use sandservo::sim::render::RenderConfig;
-use sandservo::sim::scenario::{self, Scenario};
+use sandservo::sim::scenario::{self, Scenario, SettledBed};
 use sandservo::sim::script::{ScriptParams, run_action};
 
 fn with_setup(scene: &Scene) -> Option<(Scenario, scenario::SceneSetup)> {
@@ -68,4 +68,71 @@ fn a_world_from_a_shared_setup_is_the_freshly_prepared_one() {
         )
         .is_err()
     );
+}
+
+#[test]
+fn scenes_on_one_bed_share_its_settling_and_make_the_same_set_up_as_alone() {
+    let a = Scene::builtin("push_small").expect("built in");
+    // Another target on the same bed, as the paper's letters are.
+    let mut b = a.clone();
+    b.name = "push_small_one_push".into();
+    b.target = sandservo::scenes::Target::Scripted {
+        actions: vec![ScriptedAction::Push {
+            from_m: [0.03, 0.0],
+            to_m: [-0.06, 0.0],
+            yaw_rad: 0.0,
+        }],
+    };
+    let sim = SimConfig::default;
+    assert_eq!(
+        SettledBed::key_for(&a, &sim()).expect("key"),
+        SettledBed::key_for(&b, &sim()).expect("key")
+    );
+    let Some(bed) = common::or_skip(&a.name, SettledBed::settle(&a, sim())) else {
+        return;
+    };
+    let Some((mut alone, setup_alone)) = with_setup(&b) else {
+        return;
+    };
+    let (mut on_bed, setup_on_bed) =
+        scenario::prepare_on_bed(&b, sim(), RenderConfig::default(), &bed).expect("on the bed");
+    assert_eq!(
+        alone.desired.as_raw(),
+        on_bed.desired.as_raw(),
+        "the same I*"
+    );
+    assert_eq!(
+        alone.world.grain_centers_m(),
+        on_bed.world.grain_centers_m()
+    );
+    let (img_a, grains_a) = step_and_look(&mut alone, &b);
+    let (img_b, grains_b) = step_and_look(&mut on_bed, &b);
+    assert_eq!(grains_a, grains_b, "and it goes on alike");
+    assert!(img_a == img_b);
+    // The set-up made on the shared bed serves the scene's other runs as one made alone does.
+    let from = |s: &scenario::SceneSetup| {
+        scenario::prepare_from(&b, sim(), RenderConfig::default(), s)
+            .expect("from the set-up")
+            .world
+            .grain_centers_m()
+            .to_vec()
+    };
+    assert_eq!(from(&setup_alone), from(&setup_on_bed));
+
+    // Another seed packs another bed: its key differs, and the bed is refused.
+    let mut other_seed = b.clone();
+    other_seed.seed += 1;
+    assert_ne!(
+        SettledBed::key_for(&other_seed, &sim()).expect("key"),
+        bed.key()
+    );
+    let refused = scenario::prepare_on_bed(&other_seed, sim(), RenderConfig::default(), &bed)
+        .expect_err("a bed of another seed");
+    assert!(refused.to_string().contains("settled bed"), "{refused}");
+    // So are other simulator settings.
+    let other_sim = SimConfig {
+        settle_time_s: 0.5,
+        ..SimConfig::default()
+    };
+    assert!(scenario::prepare_on_bed(&b, other_sim, RenderConfig::default(), &bed).is_err());
 }

@@ -93,6 +93,74 @@ impl std::fmt::Debug for SceneSetup {
     }
 }
 
+/// The settled initial world of a scene, before its desired shape is made: a function of the
+/// scene's sandbox, camera, material, initial sand, robot, workspace and seed and of the
+/// simulator's settings only ([`SettledBed::key_for`]), so scenes that differ only in their
+/// target or protocol (the paper's three letters on one flat bed) share it: the settling
+/// (about a third of a letter's set-up) is done once for them all.
+#[derive(Clone)]
+pub struct SettledBed {
+    key: String,
+    /// The settled world, as [`SandWorld::snapshot_bytes`].
+    world_state: Vec<u8>,
+}
+
+impl std::fmt::Debug for SettledBed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SettledBed")
+            .field("world_state_bytes", &self.world_state.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// The parts of a scene the settled bed depends on ([`SandWorld::unsettled`] reads these and
+/// nothing else), borrowed for the key.
+#[derive(serde::Serialize)]
+struct BedInputs<'a> {
+    seed: u64,
+    sandbox: &'a sandservo_scenes::Sandbox,
+    camera: &'a sandservo_scenes::CameraSpec,
+    material: &'a sandservo_scenes::MaterialSpec,
+    initial: &'a sandservo_scenes::InitialSand,
+    robot: &'a sandservo_scenes::RobotSpec,
+    workspace_px: &'a [[f64; 2]],
+}
+
+impl SettledBed {
+    /// What the settled bed of `scene` under `sim` depends on, as a string: two scenes with
+    /// the same key settle into the same world, bit for bit. (JSON writes every `f64` so that
+    /// it reads back exactly, and `Debug` does too for the simulator's settings.)
+    pub fn key_for(scene: &Scene, sim: &SimConfig) -> Result<String, SimError> {
+        let inputs = BedInputs {
+            seed: scene.seed,
+            sandbox: &scene.sandbox,
+            camera: &scene.camera,
+            material: &scene.material,
+            initial: &scene.initial,
+            robot: &scene.robot,
+            workspace_px: &scene.workspace_px,
+        };
+        let json = serde_json::to_string(&inputs)
+            .map_err(|e| invalid("scene", format!("cannot describe its bed: {e}")))?;
+        Ok(format!("{json} {sim:?}"))
+    }
+
+    /// Builds `scene`'s world and lets it settle ([`SandWorld::with_config`]).
+    pub fn settle(scene: &Scene, sim: SimConfig) -> Result<SettledBed, SimError> {
+        let key = Self::key_for(scene, &sim)?;
+        let mut world = SandWorld::with_config(scene, sim)?;
+        Ok(SettledBed {
+            key,
+            world_state: world.snapshot_bytes()?,
+        })
+    }
+
+    /// The key it was settled under ([`SettledBed::key_for`]).
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
 /// [`prepare`], also returning the set-up for [`prepare_from`].
 pub fn prepare_with_setup(
     scene: &Scene,
@@ -100,12 +168,47 @@ pub fn prepare_with_setup(
     render: RenderConfig,
 ) -> Result<(Scenario, SceneSetup), SimError> {
     let mut world = SandWorld::with_config(scene, sim)?;
-    let camera = Camera::from_spec(&scene.camera).map_err(|e| invalid("camera", e.to_string()))?;
-    let mut renderer = Renderer::new(&camera, render)?;
-    let home = home_position_m(scene)?;
     // Taking the snapshot restores the world from it, so this world and every one made from
     // the set-up continue alike.
     let start = world.snapshot_bytes()?;
+    setup_on(world, start, scene, render)
+}
+
+/// [`prepare_with_setup`] on a bed settled for a scene with the same bed (another letter):
+/// the same scenario and set-up, bit for bit, without settling the sand again. A bed of
+/// another key is refused.
+pub fn prepare_on_bed(
+    scene: &Scene,
+    sim: SimConfig,
+    render: RenderConfig,
+    bed: &SettledBed,
+) -> Result<(Scenario, SceneSetup), SimError> {
+    let key = SettledBed::key_for(scene, &sim)?;
+    if key != bed.key {
+        return Err(invalid(
+            "bed",
+            format!(
+                "the settled bed was made for another sandbox, sand, robot, seed or simulator \
+                 setting than scene `{}`'s",
+                scene.name
+            ),
+        ));
+    }
+    let mut world = SandWorld::unsettled(scene, sim)?;
+    world.restore_bytes(&bed.world_state)?;
+    setup_on(world, bed.world_state.clone(), scene, render)
+}
+
+/// The desired image and the set-up, made on `world` (settled, restored from `start`).
+fn setup_on(
+    mut world: SandWorld,
+    start: Vec<u8>,
+    scene: &Scene,
+    render: RenderConfig,
+) -> Result<(Scenario, SceneSetup), SimError> {
+    let camera = Camera::from_spec(&scene.camera).map_err(|e| invalid("camera", e.to_string()))?;
+    let mut renderer = Renderer::new(&camera, render)?;
+    let home = home_position_m(scene)?;
     let (desired, desired_heightmap) = match &scene.target {
         Target::Scripted { .. } => {
             apply_scripted_target(&mut world, scene)?;

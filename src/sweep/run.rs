@@ -245,7 +245,7 @@ impl Sweep {
         let variant = &self.expansion.variants[cell.variant];
         let shared = self
             .setups
-            .take(&(variant.scene_digest.clone(), cell.seed), users);
+            .take(&(variant.scene_digest.clone(), cell.seed), users, None);
         // After a stop request the remaining cells are left untouched (a Slurm task has
         // KillWait seconds before SIGKILL).
         if stop.requested().is_some() {
