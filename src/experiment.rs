@@ -321,7 +321,10 @@ fn shared_bed(
         Err(std::sync::TryLockError::WouldBlock) => return Ok(None),
     };
     if let Some(b) = bed.as_ref() {
-        return Ok(Some(Arc::clone(b)));
+        // A bed settled for another key (the benchmark's plan and the checked scene
+        // disagree) is not used: this set-up settles its own.
+        let mine = scenario::SettledBed::key_for(scene, &sim)?;
+        return Ok((b.key() == mine).then(|| Arc::clone(b)));
     }
     let made = Arc::new(scenario::SettledBed::settle(scene, sim)?);
     *bed = Some(Arc::clone(&made));

@@ -77,6 +77,9 @@ pub struct PolicyBench {
 pub struct SetupCache<K = (usize, u64)> {
     slots: std::sync::Mutex<BTreeMap<K, SetupSlot>>,
     beds: std::sync::Mutex<BTreeMap<String, BedSlot>>,
+    /// Each pair's bed and how many pairs share it, worked out once by the benchmark
+    /// ([`PolicyBench::bed_share`]).
+    bed_plan: std::sync::OnceLock<BTreeMap<K, BedShare>>,
 }
 
 impl<K> Default for SetupCache<K> {
@@ -84,6 +87,7 @@ impl<K> Default for SetupCache<K> {
         Self {
             slots: std::sync::Mutex::new(BTreeMap::new()),
             beds: std::sync::Mutex::new(BTreeMap::new()),
+            bed_plan: std::sync::OnceLock::new(),
         }
     }
 }
@@ -405,25 +409,43 @@ impl PolicyBench {
 
     /// The settled bed a cell's set-up starts from and how many (scene, seed) pairs of the
     /// benchmark share it; `None` for a pair whose scene cannot be described (its check then
-    /// says why).
+    /// says why). Worked out for every pair at the first call.
     pub fn bed_share(&self, cell: &Cell) -> Option<BedShare> {
-        let key_of = |scene: usize, seed: u64| {
-            let mut s = self.scenes[scene].clone();
-            s.seed = seed;
-            SettledBed::key_for(&s, &SimConfig::default()).ok()
-        };
-        let key = key_of(cell.scene, cell.seed)?;
-        let mut pairs: Vec<(usize, u64)> = self.cells().iter().map(|c| (c.scene, c.seed)).collect();
-        pairs.sort_unstable();
-        pairs.dedup();
-        let sharing = pairs
-            .into_iter()
-            .filter(|&(scene, seed)| key_of(scene, seed).as_deref() == Some(key.as_str()))
-            .count();
-        Some(BedShare {
-            key,
-            pairs: sharing,
-        })
+        self.setups
+            .bed_plan
+            .get_or_init(|| {
+                let mut pairs: Vec<(usize, u64)> =
+                    self.cells().iter().map(|c| (c.scene, c.seed)).collect();
+                pairs.sort_unstable();
+                pairs.dedup();
+                let keys: Vec<((usize, u64), String)> = pairs
+                    .into_iter()
+                    .filter_map(|(scene, seed)| {
+                        let mut s = self.scenes.get(scene)?.clone();
+                        s.seed = seed;
+                        let key = SettledBed::key_for(&s, &SimConfig::default()).ok()?;
+                        Some(((scene, seed), key))
+                    })
+                    .collect();
+                let mut sharing: BTreeMap<&str, usize> = BTreeMap::new();
+                for (_, key) in &keys {
+                    *sharing.entry(key.as_str()).or_default() += 1;
+                }
+                keys.iter()
+                    .map(|(pair, key)| {
+                        let pairs = sharing.get(key.as_str()).copied().unwrap_or(1);
+                        (
+                            *pair,
+                            BedShare {
+                                key: key.clone(),
+                                pairs,
+                            },
+                        )
+                    })
+                    .collect()
+            })
+            .get(&(cell.scene, cell.seed))
+            .cloned()
     }
 
     /// The folder of a cell's run.
@@ -713,5 +735,44 @@ mod tests {
         let alone = cache.take(&(2, 1), 1, Some(&share("a pile, seed 1", 1)));
         assert!(alone.bed.is_none());
         assert!(cache.take(&(3, 1), 1, None).bed.is_none());
+    }
+
+    #[test]
+    fn scenes_that_differ_only_in_their_target_share_a_bed_per_seed() {
+        let small = Scene::builtin("push_small").expect("built in");
+        let mut other_target = small.clone();
+        other_target.name = "push_small_two".into();
+        if let sandservo_scenes::Target::Scripted { actions } = &mut other_target.target {
+            actions.truncate(1);
+        }
+        let bench = PolicyBench {
+            scenes: vec![
+                small,
+                other_target,
+                Scene::builtin("tap_small").expect("built in"),
+            ],
+            strategies: vec![PushStrategy::Max, PushStrategy::Average],
+            scene_strategies: BTreeMap::new(),
+            seeds: vec![1, 2],
+            params: Params::default(),
+            max_iterations: None,
+            termination: None,
+            model: None,
+            out: PathBuf::from("unused"),
+            setups: SetupCache::default(),
+        };
+        let share = |scene, seed| {
+            bench
+                .bed_share(&Cell {
+                    scene,
+                    strategy: PushStrategy::Max,
+                    seed,
+                })
+                .expect("a bed")
+        };
+        assert_eq!(share(0, 1), share(1, 1), "the two targets, one bed");
+        assert_eq!(share(0, 1).pairs, 2);
+        assert_ne!(share(0, 1).key, share(0, 2).key, "each seed its own");
+        assert_eq!(share(2, 1).pairs, 1, "another bed shares with no one");
     }
 }
