@@ -12,6 +12,7 @@
 //! - [`realism`]: how close the simulated camera is to the real one.
 //! - [`truth`]: ground truth measured beside a closed-loop run.
 //! - [`report`]: a run's report page, charts and image strip.
+//! - [`schedule`]: the order in which a benchmark's workers take its cells.
 //! - [`suite`]: the paper's experiments as one suite, with its report.
 //! - [`sweep`]: parameter sweeps, local or on Slurm, resumable, merged into one table.
 
@@ -26,6 +27,7 @@ pub mod models;
 pub mod policy_bench;
 pub mod realism;
 pub mod report;
+pub mod schedule;
 #[cfg(feature = "kinova")]
 pub mod sim_driver;
 pub mod suite;

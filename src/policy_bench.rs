@@ -9,7 +9,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, PoisonError, TryLockError};
 
 use anyhow::{Context, Result, bail};
 use sandservo_controller::Params;
@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::experiment::{Experiment, SharedBed, SharedSetup, folder_name};
 use crate::report::{self, serde_name};
+use crate::schedule::{CellQueue, QueuedCell};
 use crate::truth::TruthRecord;
 use sandservo_sim::SimConfig;
 use sandservo_sim::scenario::SettledBed;
@@ -123,10 +124,7 @@ impl<K: Ord + Clone> SetupCache<K> {
     /// `bed` names the settled bed the pair shares with other pairs (`None`: it settles its
     /// own); the pair takes the bed once, with its slot.
     pub fn take(&self, key: &K, users: usize, bed: Option<&BedShare>) -> Arc<SharedSetup> {
-        let mut slots = self
-            .slots
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut slots = self.slots.lock().unwrap_or_else(PoisonError::into_inner);
         let slot = slots.entry(key.clone()).or_insert_with(|| SetupSlot {
             users_left: users,
             setup: Arc::new(SharedSetup {
@@ -143,12 +141,32 @@ impl<K: Ord + Clone> SetupCache<K> {
     }
 }
 
+impl<K: Ord> crate::schedule::SetupProgress<K> for SetupCache<K> {
+    fn setup_made(&self, pair: &K) -> bool {
+        let slots = self.slots.lock().unwrap_or_else(PoisonError::into_inner);
+        slots
+            .get(pair)
+            .is_some_and(|slot| holds_some(&slot.setup.setup))
+    }
+
+    fn bed_settled(&self, bed: &str) -> bool {
+        let beds = self.beds.lock().unwrap_or_else(PoisonError::into_inner);
+        beds.get(bed).is_some_and(|slot| holds_some(&slot.bed))
+    }
+}
+
+/// Whether `m` holds a value; `false` while someone holds it (it is being made).
+fn holds_some<T>(m: &std::sync::Mutex<Option<T>>) -> bool {
+    match m.try_lock() {
+        Ok(v) => v.is_some(),
+        Err(TryLockError::Poisoned(p)) => p.into_inner().is_some(),
+        Err(TryLockError::WouldBlock) => false,
+    }
+}
+
 impl<K> SetupCache<K> {
     fn take_bed(&self, share: &BedShare) -> Arc<SharedBed> {
-        let mut beds = self
-            .beds
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut beds = self.beds.lock().unwrap_or_else(PoisonError::into_inner);
         let slot = beds.entry(share.key.clone()).or_insert_with(|| BedSlot {
             pairs_left: share.pairs,
             bed: Arc::default(),
@@ -446,6 +464,21 @@ impl PolicyBench {
             })
             .get(&(cell.scene, cell.seed))
             .cloned()
+    }
+
+    /// A queue handing out [`Self::cells`] (in that order) so that no worker waits on a
+    /// set-up or settles a shared bed again while other work is free
+    /// ([`crate::schedule`]); ask it with [`Self::setups`].
+    pub fn queue(&self) -> CellQueue<(usize, u64)> {
+        let cells: Vec<_> = self
+            .cells()
+            .iter()
+            .map(|c| QueuedCell {
+                pair: (c.scene, c.seed),
+                bed: self.bed_share(c).filter(|b| b.pairs > 1).map(|b| b.key),
+            })
+            .collect();
+        CellQueue::new(&cells)
     }
 
     /// The folder of a cell's run.

@@ -1,11 +1,14 @@
 //! A benchmark's runs of one scene and seed share its set-up (`scenario::prepare_from`): the
 //! world made from the shared set-up is the one a fresh `prepare` makes, bit for bit, and it
 //! goes on alike (same image, same grains after the same push), and whole runs made through
-//! `bench-policies` with a shared set-up equal runs made alone.
+//! `bench-policies` with a shared set-up equal runs made alone; the set-up cache tells the
+//! benchmark's cell queue what is made without waiting.
 
 mod common;
 
+use sandservo::policy_bench::{BedShare, SetupCache};
 use sandservo::scenes::{Scene, ScriptedAction};
+use sandservo::schedule::SetupProgress;
 use sandservo::sim::SimConfig;
 use sandservo::sim::render::RenderConfig;
 use sandservo::sim::scenario::{self, Scenario, SettledBed};
@@ -135,4 +138,28 @@ fn scenes_on_one_bed_share_its_settling_and_make_the_same_set_up_as_alone() {
         ..SimConfig::default()
     };
     assert!(scenario::prepare_on_bed(&b, other_sim, RenderConfig::default(), &bed).is_err());
+
+    // What a benchmark's cell queue reads of the cache: answered at once, also while a set-up
+    // or a bed is being made (held), true once it is there.
+    let cache: SetupCache = SetupCache::default();
+    let share = BedShare {
+        key: bed.key().to_string(),
+        pairs: 2,
+    };
+    let pair = (1, b.seed);
+    assert!(!cache.setup_made(&pair), "no cell has taken the slot");
+    let slot = cache.take(&pair, 2, Some(&share));
+    let slot_bed = slot.bed.as_ref().expect("a bed shared by two pairs");
+    {
+        let _making = slot.setup.lock().expect("not poisoned");
+        let _settling = slot_bed.lock().expect("not poisoned");
+        assert!(!cache.setup_made(&pair), "being made");
+        assert!(!cache.bed_settled(&share.key), "being settled");
+    }
+    *slot_bed.lock().expect("not poisoned") = Some(std::sync::Arc::new(bed));
+    assert!(cache.bed_settled(&share.key));
+    assert!(!cache.setup_made(&pair));
+    *slot.setup.lock().expect("not poisoned") = Some(setup_on_bed);
+    assert!(cache.setup_made(&pair));
+    assert!(!cache.setup_made(&(0, b.seed)), "another pair's is not");
 }

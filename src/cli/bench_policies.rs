@@ -6,7 +6,6 @@ use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::set_opencv_threads;
 use sandservo::policy_bench::{CellResult, PolicyBench, format_table};
@@ -151,51 +150,65 @@ pub fn run_all(
             let _ = multi.println(text);
         }
     };
-    let rows: Vec<_> = super::in_joined_pool(jobs, || {
-        cells
-            .par_iter()
-            .filter_map(|cell| {
-                let dir = bench.cell_dir(cell);
-                let bar = multi.insert_before(&overall, ProgressBar::new_spinner());
-                bar.set_style(
-                    ProgressStyle::with_template("  {spinner} {prefix} {msg} [{elapsed}]")
-                        .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-                );
-                bar.set_prefix(dir.display().to_string());
-                bar.set_message("setting up");
-                bar.enable_steady_tick(std::time::Duration::from_millis(200));
-                let result = bench.run_cell(cell, &stop, &mut |record| {
-                    bar.set_message(format!("e_{} = {:.3}", record.k, record.error));
-                });
-                bar.finish_and_clear();
-                multi.remove(&bar);
-                overall.inc(1);
-                match result {
-                    CellResult::Done { row, resumed } => {
-                        line(format!(
-                            "{}: {} at k = {}, e {:.4} -> {:.4}{}{}",
-                            dir.display(),
-                            row.termination,
-                            row.k_end,
-                            row.first_error,
-                            row.final_error,
-                            row.final_iou
-                                .map_or(String::new(), |v| format!(", IoU {v:.3}")),
-                            if resumed { " (finished earlier)" } else { "" }
-                        ));
-                        Some(row)
-                    }
-                    CellResult::Failed { dir, error } => {
-                        line(format!("{}: failed: {error}", dir.display()));
-                        if let Ok(mut f) = failures.lock() {
-                            f.push(format!("{}: {error}", dir.display()));
-                        }
-                        None
-                    }
+    let queue = bench.queue();
+    let run = |index: usize| {
+        let cell = &cells[index];
+        let dir = bench.cell_dir(cell);
+        let bar = multi.insert_before(&overall, ProgressBar::new_spinner());
+        bar.set_style(
+            ProgressStyle::with_template("  {spinner} {prefix} {msg} [{elapsed}]")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
+        bar.set_prefix(dir.display().to_string());
+        bar.set_message("setting up");
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+        let result = bench.run_cell(cell, &stop, &mut |record| {
+            bar.set_message(format!("e_{} = {:.3}", record.k, record.error));
+        });
+        bar.finish_and_clear();
+        multi.remove(&bar);
+        overall.inc(1);
+        match result {
+            CellResult::Done { row, resumed } => {
+                line(format!(
+                    "{}: {} at k = {}, e {:.4} -> {:.4}{}{}",
+                    dir.display(),
+                    row.termination,
+                    row.k_end,
+                    row.first_error,
+                    row.final_error,
+                    row.final_iou
+                        .map_or(String::new(), |v| format!(", IoU {v:.3}")),
+                    if resumed { " (finished earlier)" } else { "" }
+                ));
+                Some(row)
+            }
+            CellResult::Failed { dir, error } => {
+                line(format!("{}: failed: {error}", dir.display()));
+                if let Ok(mut f) = failures.lock() {
+                    f.push(format!("{}: {error}", dir.display()));
                 }
-            })
-            .collect()
+                None
+            }
+        }
+    };
+    // Every worker of the pool takes cells from the queue until none is left (the queue picks
+    // so that no worker waits on another's set-up while other work is free).
+    let per_worker = super::in_joined_pool(jobs, || {
+        rayon::broadcast(|_| {
+            let mut rows = Vec::new();
+            while let Some(ticket) = queue.next(&bench.setups) {
+                if let Some(row) = run(ticket.index()) {
+                    rows.push((ticket.index(), row));
+                }
+            }
+            rows
+        })
     })?;
+    // The rows in the benchmark's cell order, whichever worker ran them.
+    let mut rows: Vec<_> = per_worker.into_iter().flatten().collect();
+    rows.sort_by_key(|(index, _)| *index);
+    let rows: Vec<_> = rows.into_iter().map(|(_, row)| row).collect();
     overall.finish_and_clear();
     let failures = failures.into_inner().unwrap_or_default();
     Ok((rows, failures, stop))

@@ -6,7 +6,6 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use rayon::prelude::*;
 use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::set_opencv_threads;
 use sandservo::sweep::merge::{merge, write_outputs};
@@ -173,51 +172,60 @@ fn run_plan(path: &Path, args: &RunArgs) -> Result<()> {
             .context("installing the signal handlers")?;
     }
     let tally = Mutex::new(Tally::default());
-    super::in_joined_pool(jobs, || {
-        cells.par_iter().zip(&users).for_each(|(cell, &users)| {
-            let outcome = sweep.run_cell(cell, shard, users, &stop, &mut |_| {});
-            let what = format!("{} ({})", cell.id, sweep.expansion.describe(cell));
-            let mut t = tally
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner);
-            match outcome {
-                Outcome::Skipped { skip_s, .. } => {
-                    t.skipped += 1;
-                    t.skip_s += skip_s;
-                    eprintln!("{what}: finished earlier, skipped");
-                }
-                Outcome::Done(r) => {
-                    t.done += 1;
-                    t.overhead_s
-                        .push((r.cell_wall_s - r.experiment_wall_s).max(0.0));
-                    eprintln!(
-                        "{what}: {} at k = {}, e {:.4} -> {:.4} (best {:.4}){}, {:.1} s{}",
-                        r.row.termination,
-                        r.row.k_end,
-                        r.row.first_error,
-                        r.row.final_error,
-                        r.best_error,
-                        r.row
-                            .final_iou
-                            .map_or(String::new(), |v| format!(", IoU {v:.3}")),
-                        r.cell_wall_s,
-                        if r.read_back { " (read back)" } else { "" }
-                    );
-                }
-                Outcome::Busy => {
-                    t.busy += 1;
-                    eprintln!("{what}: another process is running it, left to it");
-                }
-                Outcome::Interrupted => {
-                    t.interrupted += 1;
-                    eprintln!("{what}: interrupted; redone on the next run");
-                }
-                Outcome::Failed(e) => {
-                    t.failed.push(format!("{what}: {e}"));
-                    eprintln!("{what}: failed: {e}");
-                }
+    let run = |index: usize| {
+        let (cell, users) = (&cells[index], users[index]);
+        let outcome = sweep.run_cell(cell, shard, users, &stop, &mut |_| {});
+        let what = format!("{} ({})", cell.id, sweep.expansion.describe(cell));
+        let mut t = tally
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match outcome {
+            Outcome::Skipped { skip_s, .. } => {
+                t.skipped += 1;
+                t.skip_s += skip_s;
+                eprintln!("{what}: finished earlier, skipped");
             }
-        });
+            Outcome::Done(r) => {
+                t.done += 1;
+                t.overhead_s
+                    .push((r.cell_wall_s - r.experiment_wall_s).max(0.0));
+                eprintln!(
+                    "{what}: {} at k = {}, e {:.4} -> {:.4} (best {:.4}){}, {:.1} s{}",
+                    r.row.termination,
+                    r.row.k_end,
+                    r.row.first_error,
+                    r.row.final_error,
+                    r.best_error,
+                    r.row
+                        .final_iou
+                        .map_or(String::new(), |v| format!(", IoU {v:.3}")),
+                    r.cell_wall_s,
+                    if r.read_back { " (read back)" } else { "" }
+                );
+            }
+            Outcome::Busy => {
+                t.busy += 1;
+                eprintln!("{what}: another process is running it, left to it");
+            }
+            Outcome::Interrupted => {
+                t.interrupted += 1;
+                eprintln!("{what}: interrupted; redone on the next run");
+            }
+            Outcome::Failed(e) => {
+                t.failed.push(format!("{what}: {e}"));
+                eprintln!("{what}: failed: {e}");
+            }
+        }
+    };
+    // Every worker takes cells from the queue until none is left (the queue picks so that no
+    // worker waits on a set-up another is making while other work is free).
+    let queue = sweep.queue(shard);
+    super::in_joined_pool(jobs, || {
+        rayon::broadcast(|_| {
+            while let Some(ticket) = queue.next(sweep.setup_progress()) {
+                run(ticket.index());
+            }
+        })
     })?;
     let t = tally.into_inner().unwrap_or_default();
     let wall = t0.elapsed().as_secs_f64();

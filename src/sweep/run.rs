@@ -27,6 +27,7 @@ use super::shard::Shard;
 use crate::experiment::Experiment;
 use crate::policy_bench::{RunRow, SetupCache};
 use crate::report::{self, serde_name};
+use crate::schedule::{CellQueue, QueuedCell, SetupProgress};
 use crate::truth::TruthRecord;
 
 /// The resolved plan in a sweep folder.
@@ -267,6 +268,29 @@ impl Sweep {
                 Outcome::Failed(error)
             }
         }
+    }
+
+    /// A queue handing out the cells of `shard` (indices into [`Sweep::shard_cells`]) so that
+    /// no worker waits on a set-up another is making while other work is free
+    /// ([`crate::schedule`]); ask it with [`Sweep::setup_progress`].
+    pub fn queue(&self, shard: Shard) -> CellQueue<(String, u64)> {
+        let cells: Vec<_> = self
+            .shard_cells(shard)
+            .iter()
+            .map(|c| QueuedCell {
+                pair: (
+                    self.expansion.variants[c.variant].scene_digest.clone(),
+                    c.seed,
+                ),
+                bed: None,
+            })
+            .collect();
+        CellQueue::new(&cells)
+    }
+
+    /// Which set-ups are made, for [`Sweep::queue`].
+    pub fn setup_progress(&self) -> &dyn SetupProgress<(String, u64)> {
+        &self.setups
     }
 
     /// For each cell of `shard`, how many of the shard's cells share its set-up.
