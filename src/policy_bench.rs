@@ -73,7 +73,7 @@ pub struct PolicyBench {
 /// and dropped once the last cell of its pair has taken it, and the settled beds that several
 /// pairs share (the letters of one seed settle into one bed), each dropped once the last pair
 /// sharing it has taken it and its set-ups are gone. `K` names a pair: the scene's index and
-/// the seed in a benchmark, the scene's digest and the seed in a sweep.
+/// the seed in a benchmark, the SHA-256 of what the set-up depends on and the seed in a sweep.
 #[derive(Debug)]
 pub struct SetupCache<K = (usize, u64)> {
     slots: std::sync::Mutex<BTreeMap<K, SetupSlot>>,

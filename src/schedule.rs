@@ -167,9 +167,10 @@ impl<P: Ord + Clone> CellQueue<P> {
         if let Some(p) = made.into_iter().min_by_key(|&p| next_cell(p)) {
             return Some(p);
         }
-        // The beds being settled: those of the pairs whose set-up is being made, unsettled.
+        // The beds being settled: those of the pairs whose set-up is being made, unsettled (a
+        // pair whose set-up is made settles nothing, whatever its bed's slot holds).
         let settling: BTreeSet<&str> = (0..self.pairs.len())
-            .filter(|&p| state.running[p] > 0)
+            .filter(|&p| state.running[p] > 0 && !progress.setup_made(&self.pairs[p].key))
             .filter_map(|p| self.pairs[p].bed.as_deref())
             .filter(|bed| !progress.bed_settled(bed))
             .collect();
@@ -292,6 +293,25 @@ mod tests {
             .expect("it settles its own rather than idle");
         assert_eq!((c.index(), e.index()), (0, 1));
         assert!(queue.next(&progress).is_none());
+    }
+
+    #[test]
+    fn a_bed_counts_as_being_settled_only_while_a_set_up_on_it_is_being_made() {
+        // The C made its set-up on a bed of its own (the shared slot stays empty): nobody is
+        // settling the letters' bed, so the E (ranked before the tap) starts and settles it.
+        let cells = vec![
+            cell("C", Some("flat")),
+            cell("E", Some("flat")),
+            cell("tap", None),
+        ];
+        let queue = CellQueue::new(&cells);
+        let progress = Progress::default();
+        let c = queue.next(&progress).expect("a cell");
+        assert_eq!(c.index(), 0);
+        progress.made.borrow_mut().insert("C");
+        let e = queue.next(&progress).expect("a cell");
+        assert_eq!(e.index(), 1, "the bed is free");
+        drop((c, e));
     }
 
     #[test]

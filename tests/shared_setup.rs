@@ -60,6 +60,36 @@ fn a_world_from_a_shared_setup_is_the_freshly_prepared_one() {
     let (img_b, grains_b) = step_and_look(&mut shared, &scene);
     assert_eq!(grains_a, grains_b, "the same push moves the same grains");
     assert!(img_a == img_b, "and the camera sees the same");
+    // A scene that differs only in what the set-up does not read (name, protocol) has the
+    // same set-up key, and its runs start from the same world; another target does not.
+    let mut other_protocol = scene.clone();
+    other_protocol.name = "push_small_alpha".into();
+    other_protocol.protocol.alpha = 0.25;
+    let key = |s: &Scene| scenario::setup_key(s, &SimConfig::default()).expect("key");
+    assert_eq!(key(&scene), key(&other_protocol));
+    let mut other_target = scene.clone();
+    if let sandservo::scenes::Target::Scripted { actions } = &mut other_target.target {
+        actions.truncate(1);
+    }
+    assert_ne!(key(&scene), key(&other_target));
+    let from_other = scenario::prepare_from(
+        &other_protocol,
+        SimConfig::default(),
+        RenderConfig::default(),
+        &setup,
+    )
+    .expect("from the set-up");
+    assert_eq!(
+        from_other.world.grain_centers_m(),
+        scenario::prepare(
+            &other_protocol,
+            SimConfig::default(),
+            RenderConfig::default()
+        )
+        .expect("prepared alone")
+        .world
+        .grain_centers_m()
+    );
     // A set-up of another scene is refused, not silently used.
     let other = Scene::builtin("tap_small").expect("built in");
     assert!(

@@ -7,7 +7,7 @@ use std::path::Path;
 use proptest::prelude::*;
 use sandservo::sweep::plan::MAX_CELLS;
 use sandservo::sweep::slurm;
-use sandservo::sweep::{Plan, Shard};
+use sandservo::sweep::{Plan, Shard, Sweep};
 
 fn plan(text: &str) -> anyhow::Result<Plan> {
     Plan::from_toml(text, Path::new("."))
@@ -192,6 +192,60 @@ fn a_scene_setting_of_the_strategy_runs_that_strategy() {
         .map(|c| format!("{:?}", c.strategy))
         .collect();
     assert_eq!(strategies, ["Max", "Average"]);
+}
+
+#[test]
+fn cells_share_a_set_up_across_protocol_settings_and_a_bed_across_the_letters() {
+    let p = plan(
+        r#"
+name = "share"
+scenes = ["push_c", "push_e", "push_sigma"]
+strategies = ["max"]
+seeds = [1, 2]
+[grid]
+"scene.protocol.alpha" = [0.5, 1.0]
+"#,
+    )
+    .expect("plan");
+    let sweep = Sweep::new(p, Path::new("unused")).expect("expands");
+    let cells = sweep.shard_cells(Shard::ALL);
+    assert_eq!(cells.len(), 12);
+    // The set-up does not read the protocol: the two alphas of a letter and seed share one.
+    let pairs: BTreeSet<_> = cells.iter().map(|c| sweep.setup_pair(c)).collect();
+    assert_eq!(pairs.len(), 6, "three letters x two seeds");
+    assert!(sweep.setup_users(Shard::ALL).iter().all(|&u| u == 2));
+    // The letters differ only in their target: one settled bed per seed, shared by three.
+    let beds: Vec<_> = cells
+        .iter()
+        .map(|c| sweep.bed_share(Shard::ALL, c).expect("a bed"))
+        .collect();
+    assert!(
+        beds.iter().all(|b| b.pairs == 3),
+        "{:?}",
+        beds.iter().map(|b| b.pairs)
+    );
+    let keys: BTreeSet<_> = beds.iter().map(|b| b.key.as_str()).collect();
+    assert_eq!(keys.len(), 2, "one bed per seed");
+
+    // A scene setting the set-up reads (the sand) makes set-ups and beds of its own.
+    let p = plan(
+        r#"
+name = "friction"
+scenes = ["push_c"]
+strategies = ["max"]
+seeds = [1]
+[grid]
+"scene.material.friction" = [0.5, 0.6]
+"#,
+    )
+    .expect("plan");
+    let sweep = Sweep::new(p, Path::new("unused")).expect("expands");
+    let cells = sweep.shard_cells(Shard::ALL);
+    assert_ne!(sweep.setup_pair(&cells[0]), sweep.setup_pair(&cells[1]));
+    assert_eq!(
+        sweep.bed_share(Shard::ALL, &cells[0]).expect("a bed").pairs,
+        1
+    );
 }
 
 #[test]

@@ -161,6 +161,16 @@ impl SettledBed {
     }
 }
 
+/// What the set-up of `scene` under `sim` ([`prepare_with_setup`]) depends on, as a string:
+/// the settled bed's key ([`SettledBed::key_for`]) and the target. Two scenes with the same
+/// key make the same set-up, bit for bit, whatever else of theirs (name, description,
+/// protocol) differs; runs of both may start from either's ([`prepare_from`]).
+pub fn setup_key(scene: &Scene, sim: &SimConfig) -> Result<String, SimError> {
+    let target = serde_json::to_string(&scene.target)
+        .map_err(|e| invalid("scene", format!("cannot describe its target: {e}")))?;
+    Ok(format!("{} {target}", SettledBed::key_for(scene, sim)?))
+}
+
 /// [`prepare`], also returning the set-up for [`prepare_from`].
 pub fn prepare_with_setup(
     scene: &Scene,

@@ -167,8 +167,8 @@ pub struct Variant {
     pub scene: Arc<Scene>,
     /// The params with the other overrides.
     pub params: Params,
-    /// SHA-256 of the scene (without its description and seed): runs of one scene digest and
-    /// seed share a set-up.
+    /// SHA-256 of the scene (without its description and seed), part of the cells' ids. (Runs
+    /// share a set-up by what it depends on: [`crate::sweep::Sweep::setup_pair`].)
     pub scene_digest: String,
     /// The params fields that differ from the defaults (what the id hashes).
     pub params_key: Value,

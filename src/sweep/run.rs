@@ -9,6 +9,7 @@
 //! given overlapping work (a resubmission while the first array still runs) never run one
 //! cell twice at once.
 
+use std::collections::BTreeMap;
 use std::fs::{File, TryLockError};
 use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
@@ -25,10 +26,12 @@ use sha2::Digest;
 use super::plan::{Cell, Expansion, Plan, Setting};
 use super::shard::Shard;
 use crate::experiment::Experiment;
-use crate::policy_bench::{RunRow, SetupCache};
+use crate::policy_bench::{BedShare, RunRow, SetupCache};
 use crate::report::{self, serde_name};
 use crate::schedule::{CellQueue, QueuedCell, SetupProgress};
 use crate::truth::TruthRecord;
+use sandservo_sim::SimConfig;
+use sandservo_sim::scenario::{self, SettledBed};
 
 /// The resolved plan in a sweep folder.
 pub const PLAN_JSON: &str = "plan.json";
@@ -131,6 +134,24 @@ pub struct Sweep {
     /// The sweep folder.
     pub out: PathBuf,
     setups: SetupCache<(String, u64)>,
+    /// Which pairs of a shard share a settled bed, worked out at the first call for it.
+    bed_plan: std::sync::OnceLock<ShardBeds>,
+    /// The set-up and bed keys of each (variant, seed) asked for.
+    keys: std::sync::Mutex<BTreeMap<(usize, u64), std::sync::Arc<CellKeys>>>,
+}
+
+/// What a (variant, seed)'s set-up and settled bed are shared by: SHA-256s, hex.
+#[derive(Debug)]
+struct CellKeys {
+    setup: String,
+    bed: Option<String>,
+}
+
+/// How many of a shard's set-up pairs settle into each bed ([`SettledBed::key_for`]).
+#[derive(Debug)]
+struct ShardBeds {
+    shard: Shard,
+    pairs: BTreeMap<String, usize>,
 }
 
 /// What writing `plan.json` found in the folder.
@@ -158,6 +179,8 @@ impl Sweep {
             expansion,
             out: out.to_path_buf(),
             setups: SetupCache::default(),
+            bed_plan: std::sync::OnceLock::new(),
+            keys: Default::default(),
         })
     }
 
@@ -234,7 +257,7 @@ impl Sweep {
     }
 
     /// Runs one cell of `shard` (or skips it); `users` counts the cells of `shard` that share
-    /// its set-up (same scene digest and seed), see [`Sweep::setup_users`].
+    /// its set-up (same [`Sweep::setup_pair`]), see [`Sweep::setup_users`].
     pub fn run_cell(
         &self,
         cell: &Cell,
@@ -243,10 +266,10 @@ impl Sweep {
         stop: &StopRequest,
         on_iteration: &mut dyn FnMut(&IterationRecord),
     ) -> Outcome {
-        let variant = &self.expansion.variants[cell.variant];
+        let bed = self.bed_share(shard, cell);
         let shared = self
             .setups
-            .take(&(variant.scene_digest.clone(), cell.seed), users, None);
+            .take(&self.setup_pair(cell), users, bed.as_ref());
         // After a stop request the remaining cells are left untouched (a Slurm task has
         // KillWait seconds before SIGKILL).
         if stop.requested().is_some() {
@@ -278,11 +301,11 @@ impl Sweep {
             .shard_cells(shard)
             .iter()
             .map(|c| QueuedCell {
-                pair: (
-                    self.expansion.variants[c.variant].scene_digest.clone(),
-                    c.seed,
-                ),
-                bed: None,
+                pair: self.setup_pair(c),
+                bed: self
+                    .bed_share(shard, c)
+                    .filter(|b| b.pairs > 1)
+                    .map(|b| b.key),
             })
             .collect();
         CellQueue::new(&cells)
@@ -295,18 +318,79 @@ impl Sweep {
 
     /// For each cell of `shard`, how many of the shard's cells share its set-up.
     pub fn setup_users(&self, shard: Shard) -> Vec<usize> {
-        let cells = self.shard_cells(shard);
-        let key = |c: &Cell| {
-            (
-                self.expansion.variants[c.variant].scene_digest.as_str(),
-                c.seed,
-            )
-        };
-        let mut counts = std::collections::BTreeMap::new();
-        for c in cells {
-            *counts.entry(key(c)).or_insert(0usize) += 1;
+        let pairs: Vec<_> = self
+            .shard_cells(shard)
+            .iter()
+            .map(|c| self.setup_pair(c))
+            .collect();
+        let mut counts: BTreeMap<&(String, u64), usize> = BTreeMap::new();
+        for p in &pairs {
+            *counts.entry(p).or_default() += 1;
         }
-        cells.iter().map(|c| counts[&key(c)]).collect()
+        pairs.iter().map(|p| counts[p]).collect()
+    }
+
+    /// The pair whose set-up `cell` shares: the SHA-256 of what its set-up depends on
+    /// ([`scenario::setup_key`] of its scene at its seed) and the seed. Cells whose scenes differ
+    /// only in what the set-up does not read (`scene.protocol.*` overrides, say) share it; a
+    /// scene that cannot be described keeps its digest (its check then says why).
+    pub fn setup_pair(&self, cell: &Cell) -> (String, u64) {
+        (self.keys(cell).setup.clone(), cell.seed)
+    }
+
+    /// The settled bed `cell`'s set-up starts from (named by the SHA-256 of its
+    /// [`SettledBed::key_for`]) and how many of `shard`'s set-up pairs share it (the paper's
+    /// letters at one seed share one); `None` for a scene that cannot be described.
+    pub fn bed_share(&self, shard: Shard, cell: &Cell) -> Option<BedShare> {
+        let key = self.keys(cell).bed.clone()?;
+        let count = |beds: &ShardBeds| beds.pairs.get(&key).copied();
+        let planned = self.bed_plan.get_or_init(|| self.shard_beds(shard));
+        let pairs = if planned.shard == shard {
+            count(planned)
+        } else {
+            count(&self.shard_beds(shard))
+        };
+        Some(BedShare {
+            pairs: pairs.unwrap_or(1),
+            key,
+        })
+    }
+
+    fn shard_beds(&self, shard: Shard) -> ShardBeds {
+        let mut seen = std::collections::BTreeSet::new();
+        let mut pairs: BTreeMap<String, usize> = BTreeMap::new();
+        for c in self.shard_cells(shard) {
+            let keys = self.keys(c);
+            if !seen.insert((keys.setup.clone(), c.seed)) {
+                continue;
+            }
+            if let Some(bed) = &keys.bed {
+                *pairs.entry(bed.clone()).or_default() += 1;
+            }
+        }
+        ShardBeds { shard, pairs }
+    }
+
+    /// The set-up and bed keys of `cell`'s (variant, seed), worked out once for each.
+    fn keys(&self, cell: &Cell) -> std::sync::Arc<CellKeys> {
+        let mut memo = self
+            .keys
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let keys = memo.entry((cell.variant, cell.seed)).or_insert_with(|| {
+            let variant = &self.expansion.variants[cell.variant];
+            let mut scene = variant.scene.as_ref().clone();
+            scene.seed = cell.seed;
+            let sim = SimConfig::default();
+            let sha = |k: String| super::plan::hex(&sha2::Sha256::digest(k.as_bytes()));
+            std::sync::Arc::new(CellKeys {
+                setup: scenario::setup_key(&scene, &sim)
+                    .map(sha)
+                    .unwrap_or_else(|_| variant.scene_digest.clone()),
+                bed: SettledBed::key_for(&scene, &sim).ok().map(sha),
+            })
+        });
+        std::sync::Arc::clone(keys)
     }
 
     #[allow(clippy::too_many_arguments)]
