@@ -110,6 +110,19 @@ pub struct BedShare {
     pub pairs: usize,
 }
 
+/// How many pairs settle into each bed, from each pair and its bed's key (a pair listed more
+/// than once counts once): what a [`BedShare`] counts.
+pub fn pairs_per_bed<K: Ord>(
+    pairs: impl IntoIterator<Item = (K, String)>,
+) -> BTreeMap<String, usize> {
+    let distinct: BTreeMap<K, String> = pairs.into_iter().collect();
+    let mut count = BTreeMap::new();
+    for bed in distinct.into_values() {
+        *count.entry(bed).or_default() += 1;
+    }
+    count
+}
+
 /// One (scene, seed) pair's set-up and how many of its cells have yet to take it.
 #[derive(Debug)]
 struct SetupSlot {
@@ -445,20 +458,11 @@ impl PolicyBench {
                         Some(((scene, seed), key))
                     })
                     .collect();
-                let mut sharing: BTreeMap<&str, usize> = BTreeMap::new();
-                for (_, key) in &keys {
-                    *sharing.entry(key.as_str()).or_default() += 1;
-                }
-                keys.iter()
+                let sharing = pairs_per_bed(keys.iter().map(|(pair, key)| (*pair, key.clone())));
+                keys.into_iter()
                     .map(|(pair, key)| {
-                        let pairs = sharing.get(key.as_str()).copied().unwrap_or(1);
-                        (
-                            *pair,
-                            BedShare {
-                                key: key.clone(),
-                                pairs,
-                            },
-                        )
+                        let pairs = sharing.get(&key).copied().unwrap_or(1);
+                        (pair, BedShare { key, pairs })
                     })
                     .collect()
             })

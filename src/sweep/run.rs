@@ -26,7 +26,7 @@ use sha2::Digest;
 use super::plan::{Cell, Expansion, Plan, Setting};
 use super::shard::Shard;
 use crate::experiment::Experiment;
-use crate::policy_bench::{BedShare, RunRow, SetupCache};
+use crate::policy_bench::{BedShare, RunRow, SetupCache, pairs_per_bed};
 use crate::report::{self, serde_name};
 use crate::schedule::{CellQueue, QueuedCell, SetupProgress};
 use crate::truth::TruthRecord;
@@ -357,17 +357,10 @@ impl Sweep {
     }
 
     fn shard_beds(&self, shard: Shard) -> ShardBeds {
-        let mut seen = std::collections::BTreeSet::new();
-        let mut pairs: BTreeMap<String, usize> = BTreeMap::new();
-        for c in self.shard_cells(shard) {
+        let pairs = pairs_per_bed(self.shard_cells(shard).iter().filter_map(|c| {
             let keys = self.keys(c);
-            if !seen.insert((keys.setup.clone(), c.seed)) {
-                continue;
-            }
-            if let Some(bed) = &keys.bed {
-                *pairs.entry(bed.clone()).or_default() += 1;
-            }
-        }
+            Some(((keys.setup.clone(), c.seed), keys.bed.clone()?))
+        }));
         ShardBeds { shard, pairs }
     }
 
