@@ -9,7 +9,8 @@ use sandservo::controller::Params;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::policy::Action;
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
-use sandservo::scenes::{Scene, ScriptedAction, Target, TerminationRule};
+use sandservo::scenes::{Scene, Target, TerminationRule};
+use sandservo::sim::Heightmap;
 use sandservo::sim::camera::Camera;
 use sandservo::sim::scenario::TRUTH_CELL_M;
 use sandservo::truth::truth_probe;
@@ -18,10 +19,7 @@ use common::prepare_or_skip as prepare;
 
 /// Runs `scene` on the simulator; also returns the plant (ground truth) and the initial
 /// heightmap.
-fn run(
-    scene: &Scene,
-    options: &RunOptions,
-) -> Option<(RunSummary, SimPlant, sandservo::sim::Heightmap)> {
+fn run(scene: &Scene, options: &RunOptions) -> Option<(RunSummary, SimPlant, Heightmap)> {
     let prepared = prepare(scene)?;
     let (mut plant, desired) =
         SimPlant::from_scenario(prepared, scene, SimPlantConfig::default()).expect("plant");
@@ -115,9 +113,12 @@ fn push_max_lowers_the_error_and_moves_the_contour_toward_the_desired_one() {
     }
 }
 
-/// Runs tap_small for six taps with these parameters; returns the summary, the ground-truth
-/// height error at each image and the tap positions on the floor.
-fn tap_small_run(params: Params) -> Option<(RunSummary, Vec<f64>, Vec<[f64; 2]>)> {
+/// What a tap_small run gives a test: the summary, the ground-truth height error at each
+/// image, the tap positions on the floor, and the initial and desired heightmaps.
+type TapSmallRun = (RunSummary, Vec<f64>, Vec<[f64; 2]>, [Heightmap; 2]);
+
+/// Runs tap_small for six taps with these parameters.
+fn tap_small_run(params: Params) -> Option<TapSmallRun> {
     let scene = Scene::builtin("tap_small").expect("built in");
     let options = RunOptions {
         max_iterations: Some(6),
@@ -126,9 +127,10 @@ fn tap_small_run(params: Params) -> Option<(RunSummary, Vec<f64>, Vec<[f64; 2]>)
     };
     let prepared = prepare(&scene)?;
     let desired_truth = prepared.desired_heightmap.clone().expect("scripted target");
+    let initial_truth = prepared.world.heightmap(TRUTH_CELL_M);
     let (plant, desired) =
         SimPlant::from_scenario(prepared, &scene, SimPlantConfig::default()).expect("plant");
-    let mut probe = truth_probe(plant, Some(desired_truth));
+    let mut probe = truth_probe(plant, Some(desired_truth.clone()));
     let mut shaper = Shaper::from_scene(&scene, params, &options).expect("controller");
     let summary = shaper
         .run(&mut probe, &desired, &mut MemoryRecorder::default())
@@ -149,13 +151,13 @@ fn tap_small_run(params: Params) -> Option<(RunSummary, Vec<f64>, Vec<[f64; 2]>)
         summary,
         probe.hooks().height_rms_mm_per_observation().to_vec(),
         taps_m,
+        [initial_truth, desired_truth],
     ))
 }
 
 #[test]
 fn tapping_flattens_the_pile_toward_the_desired_state() {
-    let scene = Scene::builtin("tap_small").expect("built in");
-    let Some((summary, rms_mm, taps_m)) = tap_small_run(Params::default()) else {
+    let Some((summary, rms_mm, taps_m, truths)) = tap_small_run(Params::default()) else {
         return;
     };
     eprintln!(
@@ -168,26 +170,23 @@ fn tapping_flattens_the_pile_toward_the_desired_state() {
         "{}",
         summary.termination.detail
     );
-    // The taps land where the desired state was flattened (within the scripted taps'
-    // footprints), on more than one cell: a cell a tap could not improve is left for the next.
-    let Target::Scripted { actions } = &scene.target else {
-        panic!("tap_small has a scripted target");
-    };
-    let flattened: Vec<[f64; 2]> = actions
-        .iter()
-        .filter_map(|a| match a {
-            ScriptedAction::Tap { at_m, .. } => Some(*at_m),
-            ScriptedAction::Push { .. } => None,
+    // The taps land where the scripted taps changed the sand (the initial and desired
+    // heights differ by more than 2 mm within the tool's footprint, 24 x 20 mm, of the tap),
+    // on more than one cell: a cell a tap could not improve is left for the next.
+    let [initial, wanted] = &truths;
+    let changed_under = |t: [f64; 2]| {
+        (-6..=6).any(|i| {
+            (-5..=5).any(|j| {
+                let (x, y) = (t[0] + 0.002 * f64::from(i), t[1] + 0.002 * f64::from(j));
+                (initial.at(x, y) - wanted.at(x, y)).abs() > 0.002
+            })
         })
-        .collect();
+    };
     assert_eq!(taps_m.len(), 6, "six taps");
     for t in &taps_m {
-        let near = flattened
-            .iter()
-            .any(|f| (f[0] - t[0]).abs() < 0.03 && (f[1] - t[1]).abs() < 0.03);
         assert!(
-            near,
-            "tap at {t:?} m lies in the flattened region {flattened:?}"
+            changed_under(*t),
+            "tap at {t:?} m: the desired state differs from the initial one under it"
         );
     }
     let mut cells: Vec<[i64; 2]> = taps_m
@@ -207,11 +206,11 @@ fn tapping_flattens_the_pile_toward_the_desired_state() {
 
 #[test]
 fn eq_13_alone_taps_one_cell_for_ever_on_tap_small() {
-    // Why `tap.exhausted_gain` exists: with eq. 13 as the paper writes it, the cell darkened
-    // by the pile's shade wins every time, and a tap to z* there changes nothing.
+    // Why `tap.retap` exists: with eq. 13 as the paper writes it, the cell darkened by the
+    // pile's shade wins every time, and a tap to z* there changes nothing.
     let mut params = Params::default();
-    params.tap.exhausted_gain = None;
-    let Some((summary, rms_mm, taps_m)) = tap_small_run(params) else {
+    params.tap.retap = sandservo_controller::params::Retap::Always;
+    let Some((summary, rms_mm, taps_m, _)) = tap_small_run(params) else {
         return;
     };
     eprintln!("eq. 13 alone: taps {taps_m:.3?}, height RMS error {rms_mm:.2?} mm");

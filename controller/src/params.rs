@@ -87,8 +87,8 @@ impl Params {
             );
         }
         check_positive("tap.tie_tolerance", self.tap.tie_tolerance, true)?;
-        if let Some(g) = self.tap.exhausted_gain {
-            check_positive("tap.exhausted_gain", g, true)?;
+        if let Retap::UnlessGained { gain_grey } = self.tap.retap {
+            check_positive("tap.retap.gain_grey", gain_grey, true)?;
         }
         check_positive("tap.readmit_change", self.tap.readmit_change, true)?;
         check_positive(
@@ -401,15 +401,15 @@ pub struct TapParams {
     /// Cells whose difference is within this of the largest (grey levels) tie with it; the
     /// paper picks one of several maxima at random (after eq. 13). 0: exact ties only.
     pub tie_tolerance: f64,
-    /// The testbed's addition to eq. 13 (not in the paper): skip a cell whose last tap did not
-    /// bring its `|Ĩ_k - Ĩ*|` down by at least this many grey levels, for as long as the cell
-    /// looks as it did after that tap (see `readmit_change`). A tap to the fixed `z*` leaves
-    /// the sand under it at `z*`, so tapping the same cell again changes nothing; without
-    /// this, a cell darkened by the shade of a neighbouring heap (which only tapping the heap
-    /// removes) is tapped for ever (README "Tapping"). `None`: eq. 13 as the paper writes it.
-    pub exhausted_gain: Option<f64>,
-    /// A skipped cell is tapped again once its `|Ĩ_k - Ĩ*|` has moved by more than this many
-    /// grey levels since (a neighbouring tap spread sand onto it).
+    /// The testbed's addition to eq. 13 (not in the paper): which cells a run's taps have
+    /// done with. A tap to the fixed `z*` leaves the sand under the tool at `z*`, so tapping
+    /// the same cell again changes nothing until sand comes back onto it; without a memory, a
+    /// cell darkened by the shade of a neighbouring heap (which only tapping the heap removes)
+    /// is tapped for ever (README "Tapping").
+    pub retap: Retap,
+    /// A skipped cell is tapped again once its `|Ĩ_k - Ĩ*|` has moved (rule `unless_gained`)
+    /// or risen (rule `until_risen`) by more than this many grey levels since its last tap
+    /// (a neighbouring tap spread sand onto it).
     pub readmit_change: f64,
 }
 
@@ -420,10 +420,33 @@ impl Default for TapParams {
             footprint_height_px: 40,
             resample: Resample::Area,
             tie_tolerance: 0.0,
-            exhausted_gain: Some(1.0),
+            retap: Retap::UntilRisen,
             readmit_change: 3.0,
         }
     }
+}
+
+/// When a tapped cell of `Ĩ` may be tapped again ([`TapParams::retap`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Retap {
+    /// Eq. 13 as the paper writes it: any cell, as often as it differs most.
+    Always,
+    /// A cell whose last tap did not lower its `|Ĩ_k - Ĩ*|` by `gain_grey` grey levels is
+    /// skipped while its difference stays within `readmit_change` of what that tap left. On
+    /// `tap_1` it taps 8 distinct cells in 20 taps: a tap that deepens the shade of the walls
+    /// around the pressed cell still counts as a gain once a neighbour's tap lightens it.
+    UnlessGained {
+        /// The least drop of the cell's difference that counts as a gain, grey levels.
+        gain_grey: f64,
+    },
+    /// Every tapped cell is skipped until its `|Ĩ_k - Ĩ*|` has risen by more than
+    /// `readmit_change` above what the image right after its last tap showed: the tap left
+    /// its sand at `z*`, and only sand brought back (which makes it differ more) gives a
+    /// second tap something to press. A difference that falls (a neighbour's tap removed the
+    /// shade over it) does not bring it back. The default.
+    #[default]
+    UntilRisen,
 }
 
 /// How mutual information is normalised so that identical images score 1 (Sect. 5.1 writes

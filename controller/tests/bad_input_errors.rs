@@ -146,6 +146,17 @@ fn unusable_parameters() {
     assert!(Vision::new(p, Workspace::whole_image()).is_err());
     assert!(Workspace::polygon(vec![[0.0, 0.0], [f64::INFINITY, 1.0], [2.0, 2.0]]).is_err());
     assert!(serde_json::from_str::<Params>(r#"{"contour": {"samplez": 3}}"#).is_err());
+    let p: Params =
+        serde_json::from_str(r#"{"tap": {"retap": {"rule": "unless_gained", "gain_grey": -1}}}"#)
+            .expect("parses");
+    assert!(matches!(
+        Vision::new(p, Workspace::whole_image()),
+        Err(ControllerError::InvalidParam {
+            name: "tap.retap.gain_grey",
+            ..
+        })
+    ));
+    assert!(serde_json::from_str::<Params>(r#"{"tap": {"retap": {"rule": "once"}}}"#).is_err());
     let p = ErrorParams {
         bins: 300,
         ..ErrorParams::default()

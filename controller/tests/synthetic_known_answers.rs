@@ -1,6 +1,7 @@
 //! On drawn images with known answers, the vision pipeline returns exactly them: the contour of
-//! a straight edge and of a disk, the ROI of a pushed notch, the tap cell that was changed, the
-//! tool and why it is missing, and seeded random choices that repeat.
+//! a straight edge and of a disk, the ROI of a pushed notch, the tap cell that was changed and
+//! the cells a run's taps are done with, the tool and why it is missing, and seeded random
+//! choices that repeat.
 
 // Contour samples are pixel coordinates: exact comparison is the contract.
 #![allow(clippy::float_cmp)]
@@ -9,6 +10,8 @@ mod common;
 
 use common::*;
 use sandservo_controller::Params;
+use sandservo_controller::params::Retap;
+use sandservo_controller::policy::{TapMemory, TapOutcome, decide_tap};
 use sandservo_controller::vision::{Roi, ToolDetection, ToolNotVisible, Vision, Workspace};
 
 fn vision() -> Vision {
@@ -254,6 +257,98 @@ fn tap_ties_are_broken_at_random_with_the_seed() {
         cells.insert(t.cell);
     }
     assert_eq!(cells.into_iter().collect::<Vec<_>>(), vec![[2, 2], [10, 6]]);
+}
+
+#[test]
+fn bare_floor_is_no_tap_target() {
+    // Sand left of u = 300; in `I*` a floor cell right of it differs by more than a sand
+    // cell does (lit by 40 grey levels, still floor; the sand cell darkened by 20): the tap
+    // goes to the sand.
+    let mut current = sand_left(300);
+    add_noise(&mut current, 10, 7);
+    let mut desired = current.clone();
+    for (u0, v0, lit, by) in [(610, 320, 40u8, 0u8), (93, 120, 0, 20)] {
+        for v in v0..v0 + 40 {
+            for u in u0..(u0 + 28).min(W) {
+                for c in &mut desired.get_pixel_mut(u, v).0 {
+                    *c = c.saturating_add(lit).saturating_sub(by);
+                }
+            }
+        }
+    }
+    let v = vision();
+    let (fc, fd) = (
+        v.frame(&current).expect("frame"),
+        v.frame(&desired).expect("frame"),
+    );
+    assert_eq!(
+        v.tap_target(&fc, &fd, &mut rng(0)).expect("target").cell,
+        [3, 3]
+    );
+    // No sand anywhere: nothing to tap, said as such.
+    let bare = v.frame(&floor()).expect("frame");
+    assert!(matches!(
+        v.tap_target(&bare, &bare, &mut rng(0)),
+        Err(sandservo_controller::ControllerError::NoSand { .. })
+    ));
+}
+
+/// Textured sand with whole tap cells `(col, row, by)` darkened by `by` grey levels: against
+/// the undarkened image, cell `(col, row)` differs by `by`.
+fn darkened(changes: &[(u32, u32, u8)]) -> image::RgbImage {
+    let (_, img) = tap_pair(changes);
+    img
+}
+
+/// The cells a run of taps `decide_tap` picks on the images `currents` in turn, against the
+/// undarkened desired image, under `retap`.
+fn tapped_cells(retap: Retap, currents: &[Vec<(u32, u32, u8)>]) -> Vec<[usize; 2]> {
+    let mut p = Params::default();
+    p.tap.retap = retap;
+    let v = Vision::new(p, Workspace::whole_image()).expect("valid");
+    let desired = v.frame(&darkened(&[])).expect("frame");
+    let mut memory = TapMemory::default();
+    currents
+        .iter()
+        .map(|changes| {
+            let now = v.frame(&darkened(changes)).expect("frame");
+            match decide_tap(&v, &now, &desired, &mut memory, &mut rng(0)).expect("decided") {
+                TapOutcome::Tap { target, .. } => target.cell,
+                TapOutcome::Nothing { reason } => panic!("no tap: {reason}"),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn a_tapped_cell_waits_until_its_difference_rises() {
+    let (a, b, c) = ([5, 3], [12, 7], [17, 2]);
+    // A's tap lowers its difference 60 -> 50, still the largest: eq. 13 and the gain rule tap
+    // it again; `until_risen` goes on to B.
+    let first_two = vec![
+        vec![(5, 3, 60), (12, 7, 40), (17, 2, 20)],
+        vec![(5, 3, 50), (12, 7, 40), (17, 2, 20)],
+    ];
+    assert_eq!(tapped_cells(Retap::Always, &first_two), vec![a, a]);
+    assert_eq!(
+        tapped_cells(Retap::UnlessGained { gain_grey: 1.0 }, &first_two),
+        vec![a, a]
+    );
+    assert_eq!(tapped_cells(Retap::UntilRisen, &first_two), vec![a, b]);
+    // After B's tap, A's difference has risen by 6 (> `readmit_change`, 3) since its tap left
+    // it at 50: sand came back, A is tapped again.
+    let mut risen = first_two.clone();
+    risen.push(vec![(5, 3, 56), (12, 7, 30), (17, 2, 20)]);
+    assert_eq!(tapped_cells(Retap::UntilRisen, &risen), vec![a, b, a]);
+    // Fallen by 5 instead (a neighbour's tap took shade off it): A is still done with, and so
+    // is B; C is next.
+    let mut fallen = first_two.clone();
+    fallen.push(vec![(5, 3, 45), (12, 7, 30), (17, 2, 20)]);
+    assert_eq!(tapped_cells(Retap::UntilRisen, &fallen), vec![a, b, c]);
+    // When every cell that differs is done with, eq. 13 over all of them again.
+    let mut all_done = first_two;
+    all_done.push(vec![(5, 3, 45), (12, 7, 30)]);
+    assert_eq!(tapped_cells(Retap::UntilRisen, &all_done), vec![a, b, a]);
 }
 
 #[test]

@@ -1,8 +1,10 @@
-//! The tap policy (Sect. 6.3, eq. 13): tap the cell of `Ĩ` that differs most from `Ĩ*`.
+//! The tap policy (Sect. 6.3, eq. 13): tap the cell of `Ĩ` that differs most from `Ĩ*`,
+//! among the cells the run's taps are not done with (`tap.retap`).
 
 use rand::Rng;
 
 use crate::error::Result;
+use crate::params::Retap;
 use crate::policy::action::Action;
 use crate::vision::{Frame, TapTarget, Vision};
 
@@ -23,44 +25,59 @@ pub enum TapOutcome {
     },
 }
 
-/// Which cells a run's taps have exhausted (`tap.exhausted_gain`): a cell whose last tap
-/// did not lower its `|Ĩ_k - Ĩ*|` by the gain is skipped while its difference stays within
-/// `tap.readmit_change` of what that tap left.
+/// Which cells a run's taps are done with ([`Retap`], `tap.retap`): the cells to skip, each
+/// with the difference `|Ĩ_k - Ĩ*|` it showed right after its last tap.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TapMemory {
     /// The last tap: its cell and the difference there before it.
     last: Option<(usize, f64)>,
-    /// Exhausted cells and the difference each showed right after its last tap.
-    exhausted: Vec<(usize, f64)>,
+    /// Skipped cells and the difference each showed right after its last tap.
+    done: Vec<(usize, f64)>,
 }
 
 impl TapMemory {
     /// Updates the memory from the image after the last tap, and returns the cells to skip
-    /// (empty when the rule is off).
+    /// (empty when the rule is [`Retap::Always`]).
     fn skip(&mut self, vision: &Vision, current: &Frame, desired: &Frame) -> Vec<bool> {
         let p = &vision.params().tap;
-        let Some(gain) = p.exhausted_gain else {
-            return Vec::new();
-        };
         let (now, goal) = (current.tap_image(), desired.tap_image());
-        if let Some((cell, before)) = self.last.take()
-            && let Some(after) = now.difference_at(goal, cell)
-            && after > before - gain
-        {
-            self.exhausted.retain(|(c, _)| *c != cell);
-            self.exhausted.push((cell, after));
-        }
-        self.exhausted.retain(|(cell, then)| {
+        let last = self.last.take();
+        let readmit: fn(f64, f64, f64) -> bool = match p.retap {
+            Retap::Always => return Vec::new(),
+            Retap::UnlessGained { gain_grey } => {
+                if let Some((cell, before)) = last
+                    && let Some(after) = now.difference_at(goal, cell)
+                    && after > before - gain_grey
+                {
+                    self.remember(cell, after);
+                }
+                |now, then, change| (now - then).abs() > change
+            }
+            Retap::UntilRisen => {
+                if let Some((cell, _)) = last
+                    && let Some(after) = now.difference_at(goal, cell)
+                {
+                    self.remember(cell, after);
+                }
+                |now, then, change| now - then > change
+            }
+        };
+        self.done.retain(|(cell, then)| {
             now.difference_at(goal, *cell)
-                .is_some_and(|d| (d - then).abs() <= p.readmit_change)
+                .is_some_and(|d| !readmit(d, *then, p.readmit_change))
         });
         let mut skip = vec![false; now.values.len()];
-        for (cell, _) in &self.exhausted {
+        for (cell, _) in &self.done {
             if let Some(s) = skip.get_mut(*cell) {
                 *s = true;
             }
         }
         skip
+    }
+
+    fn remember(&mut self, cell: usize, after: f64) {
+        self.done.retain(|(c, _)| *c != cell);
+        self.done.push((cell, after));
     }
 
     /// Forgets the last tap: another action came after it, so the next image does not show
@@ -83,8 +100,8 @@ pub fn decide_tap<R: Rng + ?Sized>(
     let skip = memory.skip(vision, current, desired);
     let mut target = vision.tap_target_skipping(current, desired, &skip, rng);
     if skip.iter().any(|s| *s) && target.as_ref().map_or(true, |t| t.difference <= 0.0) {
-        // Every cell that differs is exhausted: fall back to eq. 13 over all of them.
-        memory.exhausted.clear();
+        // Every cell that differs is done with: fall back to eq. 13 over all of them.
+        memory.done.clear();
         target = vision.tap_target(current, desired, rng);
     }
     let target = target?;

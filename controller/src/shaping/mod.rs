@@ -190,7 +190,7 @@ struct RunState<'r> {
     recorder: &'r mut dyn Recorder,
     wall0: Instant,
     rng: SeededRng,
-    /// Cells the taps have exhausted (`tap.exhausted_gain`).
+    /// Cells the taps are done with (`tap.retap`).
     tap_memory: TapMemory,
     monitor: TerminationMonitor,
     iterations: Vec<IterationRecord>,

@@ -131,6 +131,7 @@ impl Vision {
         let mut tap = tap::resample_mat(&grey_mat, &p.tap)?;
         let cover = segment::tool_cover(&masks, COVER_OPEN_PX, 2 * p.contour.cover_margin_px + 1)?;
         tap::mark_covered(&mut tap, &cover)?;
+        tap::mark_sand(&mut tap, &masks.sand)?;
         let sand_pixels = opencv::core::count_non_zero(&masks.sand)?;
         Ok(Frame {
             grey: cv::to_gray_image(&grey_mat)?,

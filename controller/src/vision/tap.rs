@@ -43,6 +43,11 @@ pub struct TapImage {
     /// can be the tool's own outline.
     #[serde(default)]
     pub covered: Vec<bool>,
+    /// Cells with sand in them (row-major; empty: not known, every cell counts as sand). A
+    /// tap to `z*` on bare floor touches nothing, so a cell bare in both images is no tap
+    /// target (the tool's shadow and pose still make such cells differ).
+    #[serde(default)]
+    pub sand: Vec<bool>,
 }
 
 impl TapImage {
@@ -71,6 +76,11 @@ impl TapImage {
     /// Whether cell `i` (row-major) is covered by the tool here.
     pub fn is_covered(&self, i: usize) -> bool {
         self.covered.get(i).copied().unwrap_or(false)
+    }
+
+    /// Whether cell `i` (row-major) holds sand here (true when not known).
+    pub fn has_sand(&self, i: usize) -> bool {
+        self.sand.get(i).copied().unwrap_or(true)
     }
 
     /// `||Ĩ_a - Ĩ_b||` (Euclidean, grey levels) over the cells the tool covers in neither
@@ -144,6 +154,7 @@ pub(crate) fn resample_mat(
         cell_height_px: f64::from(h) / f64::from(rows),
         values,
         covered: Vec::new(),
+        sand: Vec::new(),
     })
 }
 
@@ -151,10 +162,26 @@ pub(crate) fn resample_mat(
 /// the tool's outline already move its mean grey level by more than the sand's texture).
 const COVERED_SHARE: f32 = 0.01;
 
+/// Share of a cell the sand must fill for the cell to hold sand (1 %, as for the tool: a
+/// strip of sand along the contour is what a tap there spreads).
+const SAND_SHARE: f32 = 0.01;
+
 /// Marks the cells of `tap` that `cover` (255 = covered, the image's size) touches.
 pub(crate) fn mark_covered(tap: &mut TapImage, cover: &Mat) -> Result<()> {
+    tap.covered = cells_over(tap, cover, COVERED_SHARE)?;
+    Ok(())
+}
+
+/// Marks the cells of `tap` that hold sand in `sand` (255 = sand, the image's size).
+pub(crate) fn mark_sand(tap: &mut TapImage, sand: &Mat) -> Result<()> {
+    tap.sand = cells_over(tap, sand, SAND_SHARE)?;
+    Ok(())
+}
+
+/// Whether more than `share` of each cell of `tap` is set in `mask` (255 = set).
+fn cells_over(tap: &TapImage, mask: &Mat, share: f32) -> Result<Vec<bool>> {
     let mut f = Mat::default();
-    cover.convert_to(&mut f, core::CV_32F, 1.0 / 255.0, 0.0)?;
+    mask.convert_to(&mut f, core::CV_32F, 1.0 / 255.0, 0.0)?;
     let mut small = Mat::default();
     imgproc::resize(
         &f,
@@ -167,12 +194,11 @@ pub(crate) fn mark_covered(tap: &mut TapImage, cover: &Mat) -> Result<()> {
         0.0,
         imgproc::INTER_AREA,
     )?;
-    tap.covered = small
+    Ok(small
         .data_typed::<f32>()?
         .iter()
-        .map(|v| *v > COVERED_SHARE)
-        .collect();
-    Ok(())
+        .map(|v| *v > share)
+        .collect())
 }
 
 /// Where to tap.
@@ -192,7 +218,8 @@ pub struct TapTarget {
 }
 
 /// The tap target (eq. 13): the cell of largest `|Ĩ_k - Ĩ*|` whose centre lies in the
-/// workspace and that the tool covers in neither image, a random one of the ties. Cells `i`
+/// workspace, that the tool covers in neither image and that holds sand in one of them, a
+/// random one of the ties. Cells `i`
 /// with `skip[i]` are left out (see [`crate::policy::TapMemory`]); `skip` may be shorter
 /// than the cells (the rest are kept).
 pub fn tap_target<R: Rng + ?Sized>(
@@ -205,6 +232,7 @@ pub fn tap_target<R: Rng + ?Sized>(
 ) -> Result<TapTarget> {
     current.check_same(desired)?;
     let mut cells: Vec<(usize, usize, f64)> = Vec::new();
+    let mut bare = false;
     for row in 0..current.rows {
         for col in 0..current.cols {
             let i = row * current.cols + col;
@@ -215,11 +243,18 @@ pub fn tap_target<R: Rng + ?Sized>(
             {
                 continue;
             }
+            if !(current.has_sand(i) || desired.has_sand(i)) {
+                bare = true;
+                continue;
+            }
             let d = f64::from((current.values[i] - desired.values[i]).abs());
             cells.push((col, row, d));
         }
     }
     let max = cells.iter().map(|c| c.2).fold(f64::NEG_INFINITY, f64::max);
+    if cells.is_empty() && bare {
+        return Err(ControllerError::NoSand { what: "tap target" });
+    }
     if cells.is_empty() || !max.is_finite() {
         return Err(ControllerError::OutsideWorkspace { what: "tap target" });
     }
