@@ -6,6 +6,7 @@
 mod common;
 
 use sandservo::controller::Params;
+use sandservo::controller::params::Retap;
 use sandservo::controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo::controller::policy::Action;
 use sandservo::controller::shaping::{MemoryRecorder, RunOptions, RunSummary, Shaper, StopRule};
@@ -13,6 +14,7 @@ use sandservo::scenes::{Scene, Target, TerminationRule};
 use sandservo::sim::Heightmap;
 use sandservo::sim::camera::Camera;
 use sandservo::sim::scenario::TRUTH_CELL_M;
+use sandservo::sim::tool::ToolShape;
 use sandservo::truth::truth_probe;
 
 use common::prepare_or_skip as prepare;
@@ -174,10 +176,15 @@ fn tapping_flattens_the_pile_toward_the_desired_state() {
     // heights differ by more than 2 mm within the tool's footprint, 24 x 20 mm, of the tap),
     // on more than one cell: a cell a tap could not improve is left for the next.
     let [initial, wanted] = &truths;
+    // The tip's footprint in heightmap cells (its x along the world's x at yaw 0).
+    let [hx, hy, _] = ToolShape::default().tip_half_extents_m;
+    let reach = |half_m: f64| (half_m / TRUTH_CELL_M).round() as i32;
+    let (nx, ny) = (reach(hx), reach(hy));
     let changed_under = |t: [f64; 2]| {
-        (-6..=6).any(|i| {
-            (-5..=5).any(|j| {
-                let (x, y) = (t[0] + 0.002 * f64::from(i), t[1] + 0.002 * f64::from(j));
+        (-nx..=nx).any(|i| {
+            (-ny..=ny).any(|j| {
+                let x = t[0] + TRUTH_CELL_M * f64::from(i);
+                let y = t[1] + TRUTH_CELL_M * f64::from(j);
                 (initial.at(x, y) - wanted.at(x, y)).abs() > 0.002
             })
         })
@@ -209,7 +216,7 @@ fn eq_13_alone_taps_one_cell_for_ever_on_tap_small() {
     // Why `tap.retap` exists: with eq. 13 as the paper writes it, the cell darkened by the
     // pile's shade wins every time, and a tap to z* there changes nothing.
     let mut params = Params::default();
-    params.tap.retap = sandservo_controller::params::Retap::Always;
+    params.tap.retap = Retap::Always;
     let Some((summary, rms_mm, taps_m, _)) = tap_small_run(params) else {
         return;
     };
