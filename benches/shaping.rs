@@ -101,11 +101,13 @@ fn run(name: &str) -> Result<(), Box<dyn std::error::Error>> {
     let n = f64::from(ITERATIONS);
     let steps = stats.physics_steps - stats0.physics_steps;
     println!(
-        "physics per iteration: Rapier {:.2} s, cohesion {:.2} s, activity window {:.2} s; \
-         {:.0} physics steps (mean {:.0} dynamic grains) and {:.0} kinematic steps",
+        "physics per iteration: Rapier {:.2} s, cohesion {:.2} s, activity window {:.2} s, \
+         pressing loose sand {:.3} s; {:.0} physics steps (mean {:.0} dynamic grains) and {:.0} \
+         kinematic steps",
         (stats.rapier_wall_s - stats0.rapier_wall_s) / n,
         (stats.cohesion_wall_s - stats0.cohesion_wall_s) / n,
         (stats.activity_wall_s - stats0.activity_wall_s) / n,
+        (stats.press_wall_s - stats0.press_wall_s) / n,
         steps as f64 / n,
         (stats.dynamic_grain_steps - stats0.dynamic_grain_steps) as f64 / steps.max(1) as f64,
         (stats.kinematic_steps - stats0.kinematic_steps) as f64 / n

@@ -234,6 +234,13 @@ impl InitialSand {
         }
     }
 
+    /// Whether the sand starts loose (uncompacted and crumbly, as poured or broken-up sand
+    /// looks; `ref_tap2.png` around its pressed square): the [`InitialSand::Loose`] kind. The
+    /// other kinds are settled or smoothed sand, like the real flat beds.
+    pub fn is_loose(&self) -> bool {
+        matches!(self, InitialSand::Loose { .. })
+    }
+
     /// The nominal top of the sand, metres: the bed's height, the highest pile (or the base
     /// layer), or loose sand's mean height plus its roughness (its bumps have amplitudes below
     /// one; where a few overlap the sand can rise somewhat higher).

@@ -13,6 +13,11 @@ pub struct GrainsView<'a> {
     /// Per-grain albedo multiplier (around 1.0; seeded by the world so it is stable over time).
     /// Same length as `centers_m`.
     pub albedo: &'a [f32],
+    /// Whether each grain lies in loose, uncompacted sand (crumbly, like sand poured or
+    /// broken up; the renderer draws its crumbs) rather than settled or pressed sand. A tap
+    /// presses the grains under the tool's face. Empty: no grain is loose; otherwise the same
+    /// length as `centers_m`.
+    pub loose: &'a [bool],
 }
 
 /// The sandbox: floor and four walls around `[-x/2, x/2] x [-y/2, y/2]`.

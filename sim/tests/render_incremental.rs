@@ -1,7 +1,8 @@
 //! Re-rendering only the part of the sand layer that moved grains can change gives, bit for
 //! bit, the image and depth of a whole re-render: over a sequence like a push (a cluster of
 //! grains shoved along, piling up near a mound whose shadow falls across it), at the image
-//! border, for an albedo change, and for grains the camera does not see.
+//! border, for an albedo change, for loose grains and one of them pressed, and for grains the
+//! camera does not see.
 
 mod render_support;
 
@@ -145,9 +146,24 @@ fn incremental_sand_updates_match_a_whole_re_render() {
     let px = check(test, "albedo", &mut inc, &mut whole, &grains, 0.12);
     assert!(px > 0 && px < full, "{test}: albedo change re-lit {px} px");
 
+    // Loose sand in one corner, then one loose grain pressed (what a tap does).
+    grains = grains.loosen(|c| c[0] < -0.12 && c[1] > 0.06);
+    let loose: Vec<usize> = (0..grains.loose.len())
+        .filter(|&i| grains.loose[i])
+        .collect();
+    assert!(!loose.is_empty(), "{test}: no loose grain");
+    check(test, "loose corner", &mut inc, &mut whole, &grains, 0.12);
+    grains.loose[loose[loose.len() / 2]] = false;
+    let px = check(test, "grain pressed", &mut inc, &mut whole, &grains, 0.12);
+    assert!(
+        px > 0 && px < full,
+        "{test}: a pressed grain re-lit {px} px"
+    );
+
     // A grain far outside the view moves: nothing to re-light, and still the same image.
     grains.centers_m.push([5.0, 5.0, 0.01]);
     grains.albedo.push(1.0);
+    grains.loose.push(false);
     // (Adding a grain changes the set: a whole re-render.)
     check(test, "added grain", &mut inc, &mut whole, &grains, 0.12);
     let last = grains.centers_m.len() - 1;

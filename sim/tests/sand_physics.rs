@@ -681,3 +681,135 @@ fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
     );
     assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
 }
+
+/// Loose, rough sand (tapping experiment 2's kind), built loose.
+fn loose_world() -> SandWorld {
+    let initial = InitialSand::Loose {
+        region: RegionM {
+            x_m: [-0.07, 0.03],
+            y_m: [-0.05, 0.05],
+        },
+        mean_height_m: 0.02,
+        roughness_m: 0.006,
+    };
+    assert!(initial.is_loose());
+    let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid material");
+    let centers = init::grain_centers(&initial, material.grain_radius_m, BOX, 11);
+    let sandbox = SandboxView {
+        inner_size_m: [BOX[0] as f32, BOX[1] as f32],
+        wall_height_m: 0.06,
+        wall_thickness_m: 0.01,
+    };
+    let mut w = SandWorld::builder(material, sandbox, &centers)
+        .base_yaw_rad(std::f64::consts::PI)
+        .seed(11)
+        .tool_start_m([0.05, 0.0, 0.07])
+        .loose_sand(initial.is_loose())
+        .build()
+        .expect("valid world");
+    w.settle(0.5, 1.5).expect("settles");
+    w
+}
+
+#[test]
+fn a_tap_presses_the_loose_sand_under_its_face_and_nothing_else() {
+    // The paper (Sect. 4): a tap "adjusts the height and compactness of the kinetic sand";
+    // in `ref_tap2.png` the tapped square is smooth and the loose sand around it crumbly.
+    let mut w = loose_world();
+    let n = w.grain_count();
+    assert!(
+        w.loose_flags().iter().all(|l| *l),
+        "loose sand starts loose"
+    );
+    // A push through loose sand moves it but does not press it.
+    run_action(
+        &mut w,
+        &ScriptedAction::Push {
+            from_m: [0.05, -0.03],
+            to_m: [0.0, -0.03],
+            yaw_rad: 0.0,
+        },
+        &params(),
+    )
+    .expect("push runs");
+    assert!(w.loose_flags().iter().all(|l| *l), "a push presses nothing");
+
+    let at = [-0.02f32, 0.01];
+    let face_z_m = 0.012f32;
+    let half = ToolShape::default().tip_half_extents_m.map(|h| h as f32);
+    let r = w.material().grain_radius_m as f32;
+    // Columns of 3 mm well inside the footprint, and the top grain of each.
+    let cell = 0.003f32;
+    let column = |c: &[f32; 3]| {
+        let (dx, dy) = (c[0] - at[0], c[1] - at[1]);
+        (dx.abs() < half[0] - r && dy.abs() < half[1] - r)
+            .then(|| ((dx / cell).floor() as i32, (dy / cell).floor() as i32))
+    };
+    let tops = |centers: &[[f32; 3]]| {
+        let mut top: std::collections::HashMap<(i32, i32), usize> = Default::default();
+        for (i, c) in centers.iter().enumerate() {
+            if let Some(key) = column(c) {
+                let e = top.entry(key).or_insert(i);
+                if centers[*e][2] < c[2] {
+                    *e = i;
+                }
+            }
+        }
+        top
+    };
+    run_action(
+        &mut w,
+        &ScriptedAction::Tap {
+            at_m: [f64::from(at[0]), f64::from(at[1])],
+            bottom_z_m: Some(f64::from(face_z_m)),
+        },
+        &params(),
+    )
+    .expect("tap runs");
+    assert_no_grain_lost(&w);
+    let centers = w.grain_centers_m();
+    let loose = w.loose_flags();
+    // Every grain beyond the footprint's edge (two grain diameters of slack: the face pushes
+    // some sand sideways) is still loose.
+    for (i, c) in centers.iter().enumerate() {
+        let (dx, dy) = (c[0] - at[0], c[1] - at[1]);
+        if dx.abs() > half[0] + 4.0 * r || dy.abs() > half[1] + 4.0 * r {
+            assert!(
+                loose[i],
+                "grain {i} at {c:?} outside the footprint was pressed"
+            );
+        }
+    }
+    // Under the face, the sand's top layer (the top grain of each column, but for holes a
+    // grain diameter or more below the highest) is pressed: what the camera sees there.
+    let after = tops(centers);
+    let highest = after
+        .values()
+        .map(|&i| centers[i][2])
+        .fold(f32::MIN, f32::max);
+    let surface: Vec<usize> = after
+        .values()
+        .copied()
+        .filter(|&i| centers[i][2] > highest - 2.0 * r)
+        .collect();
+    let pressed = surface.iter().filter(|&&i| !loose[i]).count();
+    eprintln!(
+        "top-layer grains pressed under the face: {pressed} of {} ({} columns); {} of {n} \
+         grains pressed",
+        surface.len(),
+        after.len(),
+        loose.iter().filter(|l| !**l).count()
+    );
+    assert!(surface.len() >= 6, "{} top-layer columns", surface.len());
+    assert!(
+        pressed * 10 >= surface.len() * 9,
+        "{pressed} of {} top-layer grains under the face pressed",
+        surface.len()
+    );
+
+    // A snapshot carries the pressed state.
+    let bytes = w.snapshot_bytes().expect("snapshot");
+    let mut fresh = loose_world();
+    fresh.restore_bytes(&bytes).expect("restore");
+    assert_eq!(fresh.loose_flags(), w.loose_flags());
+}

@@ -66,6 +66,66 @@ fn not_enough(what: &str) -> ControllerError {
     ))
 }
 
+/// HSV V minus its 9x9 box mean (reflected at the border), every pixel of a `w` x `h` plane.
+fn box_highpass(val: &[u8], w: usize, h: usize) -> Result<Vec<f64>> {
+    let v_mat = Mat::new_rows_cols_with_data(h as i32, w as i32, val)?.try_clone()?;
+    let mut v32 = Mat::default();
+    v_mat.convert_to(&mut v32, core::CV_32F, 1.0, 0.0)?;
+    let mut boxed = Mat::default();
+    imgproc::blur(
+        &v32,
+        &mut boxed,
+        core::Size::new(9, 9),
+        core::Point::new(-1, -1),
+        core::BORDER_REFLECT_101,
+    )?;
+    let boxed: &[f32] = boxed.data_typed()?;
+    Ok(val
+        .iter()
+        .zip(boxed)
+        .map(|(v, b)| f64::from(*v) - f64::from(*b))
+        .collect())
+}
+
+/// The fine texture of one rectangle of an image: how crumbly or smooth the sand there is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RegionTexture {
+    /// Std of V minus its 9x9 box mean over the rectangle (every pixel, cracks included),
+    /// digital numbers.
+    pub highpass_std_dn: f64,
+    /// Mean V over the rectangle, digital numbers.
+    pub v_mean_dn: f64,
+}
+
+/// [`RegionTexture`] of `img` (RGB) over columns `u_px` and rows `v_px` (half-open ranges).
+/// Errors when the rectangle is empty or leaves the image.
+pub fn region_texture(
+    img: &RgbImage,
+    u_px: std::ops::Range<u32>,
+    v_px: std::ops::Range<u32>,
+) -> Result<RegionTexture> {
+    let (w, h) = (img.width(), img.height());
+    if u_px.is_empty() || v_px.is_empty() || u_px.end > w || v_px.end > h {
+        return Err(not_enough(&format!(
+            "region u {u_px:?} x v {v_px:?} is empty or outside the {w} x {h} image"
+        )));
+    }
+    let src = cv::rgb_mat("region texture image", img)?;
+    let mut hsv = Mat::default();
+    imgproc::cvt_color(&src, &mut hsv, imgproc::COLOR_RGB2HSV, 0)?;
+    let val: Vec<u8> = u8_plane(&hsv)?.iter().skip(2).step_by(3).copied().collect();
+    let hp = box_highpass(&val, w as usize, h as usize)?;
+    let idx: Vec<usize> = v_px
+        .flat_map(|v| u_px.clone().map(move |u| (v * w + u) as usize))
+        .collect();
+    let highpass: Vec<f64> = idx.iter().map(|&i| hp[i]).collect();
+    let v_mean_dn = idx.iter().map(|&i| f64::from(val[i])).sum::<f64>() / idx.len() as f64;
+    Ok(RegionTexture {
+        highpass_std_dn: std(&highpass),
+        v_mean_dn,
+    })
+}
+
 /// Measures `img` (RGB). Errors when the image has no sand or no floor to measure.
 pub fn look_statistics(img: &RgbImage) -> Result<LookStatistics> {
     let (w, h) = (img.width() as usize, img.height() as usize);
@@ -120,21 +180,10 @@ pub fn look_statistics(img: &RgbImage) -> Result<LookStatistics> {
         *out = pearson(&a, &b);
     }
 
-    let v_mat = Mat::new_rows_cols_with_data(h as i32, w as i32, &val)?.try_clone()?;
-    let mut v32 = Mat::default();
-    v_mat.convert_to(&mut v32, core::CV_32F, 1.0, 0.0)?;
-    let mut boxed = Mat::default();
-    imgproc::blur(
-        &v32,
-        &mut boxed,
-        core::Size::new(9, 9),
-        core::Point::new(-1, -1),
-        core::BORDER_REFLECT_101,
-    )?;
-    let boxed: &[f32] = boxed.data_typed()?;
+    let hp = box_highpass(&val, w, h)?;
     let highpass: Vec<f64> = (0..w * h)
         .filter(|&i| inner[i] != 0)
-        .map(|i| v[i] - f64::from(boxed[i]))
+        .map(|i| hp[i])
         .collect();
     let highpass_std_dn = std(&highpass);
 

@@ -17,7 +17,10 @@
 //! correlation, fine texture, contour roughness, sensor noise), to hold rendered images to
 //! the real ones.
 
-pub use look::{AUTOCORRELATION_LAGS_PX, LookStatistics, look_statistics, sand_profile_px};
+pub use look::{
+    AUTOCORRELATION_LAGS_PX, LookStatistics, RegionTexture, look_statistics, region_texture,
+    sand_profile_px,
+};
 pub use mutual_info::{
     MutualInformation, image_error, image_error_dynamic, image_error_rgb, mutual_information,
 };

@@ -63,6 +63,22 @@ pub struct Appearance {
     /// uniform in `-1..1` per cell). It stands for the real sand's fine grains, far below a
     /// pixel, whose texture shows in the real images' high-pass luminance.
     pub texture_contrast: f32,
+    /// Amplitude of loose sand's crumb texture, as a multiple of
+    /// [`Appearance::texture_contrast`]: loose kinetic sand is crumbly, its texture far
+    /// stronger than that of settled or pressed sand (`ref_tap2.png`: V's high-pass std
+    /// 10-13 DN in the loose sand, 3.5 DN in the pressed square). It adds to the sub-grain
+    /// texture every grain has.
+    pub loose_texture_gain: f32,
+    /// Crumb cells across one grain radius (coarser than the sub-grain texture: the real
+    /// crumbs are a few millimetres across).
+    pub loose_crumb_cells_per_radius: f32,
+    /// Darkening of loose sand on the open cracks between its crumbs (about half of the
+    /// boundaries between neighbouring loose grains, one pixel wide), relative albedo before
+    /// [`Appearance::albedo_contrast`] scales it: the lines of the real loose sand.
+    pub loose_crack_darkening: f32,
+    /// Darkening of loose sand as a whole, relative albedo (`ref_tap2.png`'s pressed square
+    /// is 9.8 DN brighter than the loose sand next to it).
+    pub loose_darkening: f32,
     /// Texture cells across one grain radius (a cell is about two pixels at `push_c`'s camera).
     pub texture_cells_per_radius: f32,
     /// Half-width of each of the two box filters that smooth the sand surface, in drawn
@@ -89,6 +105,10 @@ impl Default for Appearance {
             table_drop_m: 0.004,
             albedo_contrast: 0.2,
             texture_contrast: 0.4,
+            loose_texture_gain: 0.5,
+            loose_crumb_cells_per_radius: 0.7,
+            loose_crack_darkening: 0.5,
+            loose_darkening: 0.03,
             texture_cells_per_radius: 2.5,
             surface_radius_radii: 2.5,
             grain_radius_scale: 1.1,
@@ -287,6 +307,25 @@ impl RenderConfig {
         in_range("appearance.table_drop_m", a.table_drop_m, 0.0, 1.0)?;
         in_range("appearance.albedo_contrast", a.albedo_contrast, 0.0, 4.0)?;
         in_range("appearance.texture_contrast", a.texture_contrast, 0.0, 1.0)?;
+        in_range(
+            "appearance.loose_texture_gain",
+            a.loose_texture_gain,
+            0.0,
+            8.0,
+        )?;
+        in_range(
+            "appearance.loose_crumb_cells_per_radius",
+            a.loose_crumb_cells_per_radius,
+            0.1,
+            16.0,
+        )?;
+        in_range(
+            "appearance.loose_crack_darkening",
+            a.loose_crack_darkening,
+            0.0,
+            1.0,
+        )?;
+        in_range("appearance.loose_darkening", a.loose_darkening, 0.0, 1.0)?;
         in_range(
             "appearance.texture_cells_per_radius",
             a.texture_cells_per_radius,

@@ -54,21 +54,39 @@ fn mul(m: &[[f32; 4]; 4], p: [f32; 3]) -> [f32; 3] {
     [0, 1, 2].map(|r| m[0][r] * p[0] + m[1][r] * p[1] + m[2][r] * p[2] + m[3][r])
 }
 
+/// The per-grain appearance the splat reads besides the centres.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Appearance<'a> {
+    /// Albedo, one per grain.
+    pub albedo: &'a [f32],
+    /// Loose flags, one per grain (empty: none loose).
+    pub loose: &'a [bool],
+}
+
+impl Appearance<'_> {
+    fn loose(&self, i: usize) -> bool {
+        self.loose.get(i).copied().unwrap_or(false)
+    }
+}
+
 /// The pixels whose splat can change: the union of the old and new pixel boxes of every
-/// grain whose centre or albedo changed; and the nearest camera-frame depth of any grain
+/// grain whose centre, albedo or loose flag changed; and the nearest camera-frame depth of any grain
 /// (old or new), for the occlusion reach. `None` when the grain sets cannot be compared
 /// (different counts).
 pub(crate) fn changed_pixels(
     cam: &SplatCamera,
     old_centers: &[[f32; 3]],
     new_centers: &[[f32; 3]],
-    old_albedo: &[f32],
-    new_albedo: &[f32],
+    old: Appearance<'_>,
+    new: Appearance<'_>,
     drawn_radius_m: f32,
 ) -> Option<(PixelRect, f32)> {
-    if old_centers.len() != new_centers.len()
-        || old_albedo.len() != new_albedo.len()
-        || old_albedo.len() != new_centers.len()
+    let n = new_centers.len();
+    if old_centers.len() != n
+        || old.albedo.len() != n
+        || new.albedo.len() != n
+        || !(old.loose.is_empty() || old.loose.len() == n)
+        || !(new.loose.is_empty() || new.loose.len() == n)
     {
         return None;
     }
@@ -89,7 +107,8 @@ pub(crate) fn changed_pixels(
     for (i, (a, b)) in old_centers.iter().zip(new_centers).enumerate() {
         min_z = min_z.min(cam.to_camera(*b)[2]);
         let same = bytemuck::cast_ref::<_, [u32; 3]>(a) == bytemuck::cast_ref::<_, [u32; 3]>(b)
-            && old_albedo[i].to_bits() == new_albedo[i].to_bits();
+            && old.albedo[i].to_bits() == new.albedo[i].to_bits()
+            && old.loose(i) == new.loose(i);
         if same {
             continue;
         }

@@ -15,6 +15,8 @@ pub struct GrainSet {
     pub radius_m: f32,
     /// Per-grain albedo (the world's draw: uniform in `0.80..1.12`).
     pub albedo: Vec<f32>,
+    /// Per-grain loose flags (empty: none loose; see [`GrainSet::loosen`]).
+    pub loose: Vec<bool>,
 }
 
 /// Albedo range the physics world draws from (`SandWorld`), reused so hand-made beds look
@@ -114,17 +116,22 @@ impl GrainSet {
 
     /// Keeps only the grains for which `keep(center)` holds (e.g. to dig a groove).
     pub fn retain(mut self, keep: impl Fn([f32; 3]) -> bool) -> Self {
-        let mut albedo = self.albedo.iter();
-        let mut kept_albedo = Vec::with_capacity(self.albedo.len());
-        self.centers_m.retain(|c| {
-            let a = albedo.next().copied().unwrap_or(1.0);
-            let k = keep(*c);
-            if k {
-                kept_albedo.push(a);
-            }
-            k
-        });
-        self.albedo = kept_albedo;
+        let kept: Vec<bool> = self.centers_m.iter().map(|c| keep(*c)).collect();
+        let mut k = kept.iter();
+        self.centers_m.retain(|_| *k.next().unwrap_or(&false));
+        let mut k = kept.iter();
+        self.albedo.retain(|_| *k.next().unwrap_or(&false));
+        if !self.loose.is_empty() {
+            let mut k = kept.iter();
+            self.loose.retain(|_| *k.next().unwrap_or(&false));
+        }
+        self
+    }
+
+    /// Marks the grains for which `loose(center)` holds as lying in loose sand (the others
+    /// settled).
+    pub fn loosen(mut self, loose: impl Fn([f32; 3]) -> bool) -> Self {
+        self.loose = self.centers_m.iter().map(|c| loose(*c)).collect();
         self
     }
 
@@ -134,6 +141,7 @@ impl GrainSet {
             centers_m: &self.centers_m,
             radius_m: self.radius_m,
             albedo: &self.albedo,
+            loose: &self.loose,
         }
     }
 }

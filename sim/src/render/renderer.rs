@@ -82,6 +82,7 @@ struct Globals {
 struct SandKey {
     centers: Vec<[f32; 3]>,
     albedo: Vec<f32>,
+    loose: Vec<bool>,
     radius_bits: u32,
     sandbox: Option<SandboxView>,
 }
@@ -94,6 +95,7 @@ impl SandKey {
                 == bytemuck::cast_slice::<_, u32>(view.grains.centers_m)
             && bytemuck::cast_slice::<_, u32>(&self.albedo)
                 == bytemuck::cast_slice::<_, u32>(view.grains.albedo)
+            && self.loose == view.grains.loose
     }
 
     fn store(&mut self, view: &SceneView<'_>) {
@@ -101,6 +103,8 @@ impl SandKey {
         self.centers.extend_from_slice(view.grains.centers_m);
         self.albedo.clear();
         self.albedo.extend_from_slice(view.grains.albedo);
+        self.loose.clear();
+        self.loose.extend_from_slice(view.grains.loose);
         self.radius_bits = view.grains.radius_m.to_bits();
         self.sandbox = Some(view.sandbox);
     }
@@ -572,6 +576,7 @@ impl Renderer {
             cull_depth_radii: self.config.cull_depth_radii,
             radius_scale: a.grain_radius_scale,
             texture_cells_per_radius: a.texture_cells_per_radius,
+            crumb_cells_per_radius: a.loose_crumb_cells_per_radius,
             surface: surface::SurfaceParams::new(
                 &self.splat_camera,
                 self.camera.height_m() as f32,
@@ -579,6 +584,11 @@ impl Renderer {
                 a.grain_radius_scale,
                 a.surface_radius_radii,
                 a.texture_contrast,
+                surface::LooseLook {
+                    texture_gain: a.loose_texture_gain,
+                    crack_darkening: a.loose_crack_darkening,
+                    darkening: a.loose_darkening,
+                },
             ),
         }
     }
@@ -602,8 +612,14 @@ impl Renderer {
             &self.splat_camera,
             &self.cached.centers,
             view.grains.centers_m,
-            &self.cached.albedo,
-            view.grains.albedo,
+            dirty::Appearance {
+                albedo: &self.cached.albedo,
+                loose: &self.cached.loose,
+            },
+            dirty::Appearance {
+                albedo: view.grains.albedo,
+                loose: view.grains.loose,
+            },
             r,
         ) else {
             return SandUpdate::Whole;
@@ -1027,6 +1043,16 @@ fn validate(view: &SceneView<'_>) -> Result<(), RenderError> {
         return Err(invalid_view(
             "grains.albedo",
             format!("{} values for {} grains", g.albedo.len(), g.centers_m.len()),
+        ));
+    }
+    if !g.loose.is_empty() && g.loose.len() != g.centers_m.len() {
+        return Err(invalid_view(
+            "grains.loose",
+            format!(
+                "{} flags for {} grains (empty: none loose)",
+                g.loose.len(),
+                g.centers_m.len()
+            ),
         ));
     }
     let radius_ok = g.radius_m.is_finite() && g.radius_m > 0.0;

@@ -11,7 +11,7 @@
 //! Only the top of the sand can be seen, so grains buried more than a few radii under the
 //! local top (from a coarse grid of top heights) are skipped before splatting.
 
-use super::surface::{self, SurfaceParams, SurfaceScratch};
+use super::surface::{self, LooseLook, SurfaceParams, SurfaceScratch};
 use crate::camera::Camera;
 use crate::view::GrainsView;
 use rayon::prelude::*;
@@ -219,6 +219,8 @@ pub(crate) struct SplatParams {
     pub radius_scale: f32,
     /// Texture cells across a grain radius.
     pub texture_cells_per_radius: f32,
+    /// Loose sand's crumb cells across a grain radius.
+    pub crumb_cells_per_radius: f32,
     /// How the surface is reconstructed from the splat.
     pub surface: SurfaceParams,
 }
@@ -234,6 +236,7 @@ impl SurfaceParams {
         radius_scale: f32,
         radius_radii: f32,
         texture_contrast: f32,
+        loose: LooseLook,
     ) -> SurfaceParams {
         let r = radius_m * radius_scale;
         let r_px = cam.fx * r / camera_height_m.max(1e-3);
@@ -242,9 +245,13 @@ impl SurfaceParams {
             camera_height_m,
             grain_radius_m: r,
             texture_contrast,
+            loose,
         }
     }
 }
+
+/// Mixed into a grain's texture seed for its crumb texture (so the two are independent).
+const CRUMB_SEED: u32 = 0x6372_756d;
 
 /// A hash of a grain's albedo bits and a texture cell to `-1..1` (SplitMix64 finaliser).
 fn texture_noise(seed: u32, iu: i32, iv: i32) -> f32 {
@@ -465,6 +472,7 @@ fn splat_grains(
     let r2 = r * r;
     let inv_r = 1.0 / r;
     let cells = params.texture_cells_per_radius;
+    let crumb_cells = params.crumb_cells_per_radius;
     let bands = &scratch.bands;
     let bbox = &scratch.bbox;
     let (b0, b1) = (region.v0 / BAND_ROWS, region.v1.div_ceil(BAND_ROWS));
@@ -487,6 +495,11 @@ fn splat_grains(
                 let [u0, u1, v0, v1] = bbox[k].map(usize::from);
                 let seed = grains.albedo[k].to_bits();
                 let albedo8 = (grains.albedo[k] * 127.5).clamp(1.0, 255.0) as u32;
+                let loose_bit = if grains.loose.get(k).copied().unwrap_or(false) {
+                    surface::LOOSE_BIT
+                } else {
+                    0
+                };
                 for v in v0.max(row0)..=v1.min(row0 + rows - 1) {
                     let b = cam.ray_y[v];
                     let line = (v - row0) * w;
@@ -513,8 +526,20 @@ fn splat_grains(
                         let cell = |x: f32| ((x * inv_r + 1.0) * cells).floor() as i32;
                         let tex = texture_noise(seed, cell(t * a - m[0]), cell(t * b - m[1]));
                         let tex8 = ((tex * 0.5 + 0.5) * 255.0 + 0.5) as u32;
+                        // Loose sand's crumbs: a coarser texture, in the top byte.
+                        let crumb8 = if loose_bit != 0 {
+                            let cell = |x: f32| ((x * inv_r + 1.0) * crumb_cells).floor() as i32;
+                            let c = texture_noise(
+                                seed ^ CRUMB_SEED,
+                                cell(t * a - m[0]),
+                                cell(t * b - m[1]),
+                            );
+                            (((c * 0.5 + 0.5) * 255.0 + 0.5) as u32).min(255) << 24
+                        } else {
+                            0
+                        };
                         // 0 marks "no grain here": a black grain keeps 1.
-                        packed[px] = albedo8 | (tex8.min(255) << 8);
+                        packed[px] = albedo8 | (tex8.min(255) << 8) | loose_bit | crumb8;
                     }
                 }
             }

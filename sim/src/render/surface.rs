@@ -18,7 +18,11 @@
 //!   (from the splat; where the surface bridges a gap, none), so sand that did not move keeps
 //!   its look exactly and sand that moved carries it;
 //! - a **cavity** term (how far the surface lies above the grain seen) darkens the gaps a
-//!   little.
+//!   little;
+//! - **loose sand** (grains flagged loose in the view) is crumbly: its texture is stronger,
+//!   the gaps between its grains are dark cracks (the cavity term darkens its albedo), and it
+//!   is a little darker as a whole (the smoothed share of loose grains), so a pressed patch
+//!   in it shows smooth and brighter, as in the real `ref_tap2.png`.
 //!
 //! The sums are integers (heights in micrometres), so a pixel's result depends only on the
 //! grain buffers within [`surface_reach_px`] and not on which rectangle is recomputed: a
@@ -38,6 +42,20 @@ pub(crate) struct SurfaceParams {
     pub grain_radius_m: f32,
     /// Amplitude of the grains' sub-grain texture (relative albedo).
     pub texture_contrast: f32,
+    /// How loose sand is drawn.
+    pub loose: LooseLook,
+}
+
+/// How loose sand differs from settled sand in the surface's albedo (the renderer's
+/// `Appearance::loose_*`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LooseLook {
+    /// Texture amplitude over the settled sand's.
+    pub texture_gain: f32,
+    /// Relative albedo lost where the cavity term is 1 (cracks between crumbs).
+    pub crack_darkening: f32,
+    /// Relative albedo lost where all the grains around are loose.
+    pub darkening: f32,
 }
 
 /// How far, in pixels, a change of the grain buffers at one pixel can change the surface:
@@ -46,12 +64,14 @@ pub(crate) fn surface_reach_px(params: &SurfaceParams) -> usize {
     2 * params.radius_px + 1
 }
 
-/// Sums over a window: grains present, their heights (um), their albedo bytes.
+/// Sums over a window: grains present, their heights (um), their albedo bytes, how many of
+/// them are loose.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct Acc {
     height_um: i64,
     grains: i32,
     albedo: i32,
+    loose: i32,
 }
 
 impl Acc {
@@ -59,14 +79,55 @@ impl Acc {
         self.height_um += o.height_um;
         self.grains += o.grains;
         self.albedo += o.albedo;
+        self.loose += o.loose;
     }
 
     fn sub(&mut self, o: &Acc) {
         self.height_um -= o.height_um;
         self.grains -= o.grains;
         self.albedo -= o.albedo;
+        self.loose -= o.loose;
     }
 }
+
+/// Loose sand's crumb texture from a uniform `-1..1` noise value: mean 0, skewed dark
+/// (`2/3 - (1 - c)^2 / 2`, in `-4/3..2/3`), because loose kinetic sand is mostly bright
+/// crumbs with dark gaps between them (`ref_tap2.png`'s loose sand: V's 5th / 50th / 95th
+/// percentiles 145 / 179 / 188 left of the square).
+fn crumb_profile(c: f32) -> f32 {
+    2.0 / 3.0 - 0.5 * (1.0 - c) * (1.0 - c)
+}
+
+/// Whether the pixel `idx` (at `u, v`) of loose sand lies on a crack: where the grain seen
+/// changes to another loose grain to the right or below (a boundary between two crumbs) and
+/// the pair's hash says this boundary is open. Grains are told apart by their albedo byte,
+/// so the cracks move with the grains and stay put when they do not.
+fn is_crack(attr: &[u32], idx: usize, u: usize, v: usize, w: usize, h: usize) -> bool {
+    let key = |a: u32| a & 0xff;
+    let me = attr[idx];
+    let open = |other: u32| {
+        if other & LOOSE_BIT == 0 || key(other) == key(me) {
+            return false;
+        }
+        let (lo, hi) = if key(other) < key(me) {
+            (key(other), key(me))
+        } else {
+            (key(me), key(other))
+        };
+        // SplitMix-style mix of the pair; about 45 % of the boundaries are open.
+        let mut z = (u64::from(lo) << 32 | u64::from(hi)).wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z >> 56) < OPEN_CRACKS_OF_256
+    };
+    (u + 1 < w && open(attr[idx + 1])) || (v + 1 < h && open(attr[idx + w]))
+}
+
+/// Of 256 boundaries between loose grains, how many are open cracks.
+const OPEN_CRACKS_OF_256: u64 = 115;
+
+/// The splat's attribute word holds the grain's loose flag in this bit.
+pub(crate) const LOOSE_BIT: u32 = 1 << 16;
 
 /// How many taps of a 1-D tent (two boxes of half-width `r`, weights `1, 2, ..., 2r + 1,
 /// ..., 1`) centred on each of `out.len()` positions, the first at `start`, fall inside
@@ -257,6 +318,7 @@ pub(crate) fn reconstruct(
                                 height_um: ((cam_h - d) * 1e6).round() as i64,
                                 grains: 1,
                                 albedo: (grain_attr[idx] & 0xff) as i32,
+                                loose: i32::from(grain_attr[idx] & LOOSE_BIT != 0),
                             };
                         }
                     }
@@ -330,14 +392,33 @@ pub(crate) fn reconstruct(
                     // The mean albedo byte of the grains around (s[0] > 0 on sand).
                     let s = sums[hc];
                     let mean_albedo = s.albedo as f32 / s.grains.max(1) as f32;
-                    let (cavity, tex) = if gd < EMPTY_DEPTH_M {
+                    let byte = |x: u32| (x & 0xff) as f32 / 127.5 - 1.0;
+                    let (cavity, tex, loose, crumb) = if gd < EMPTY_DEPTH_M {
                         let raw_height = cam_h - gd;
-                        let tex = ((grain_attr[idx] >> 8) & 0xff) as f32 / 127.5 - 1.0;
-                        (((hs - raw_height) * inv_r).clamp(0.0, 1.0), tex)
+                        let attr = grain_attr[idx];
+                        let cavity = ((hs - raw_height) * inv_r).clamp(0.0, 1.0);
+                        let loose = attr & LOOSE_BIT != 0;
+                        let crumb = if loose {
+                            crumb_profile(byte(attr >> 24))
+                        } else {
+                            0.0
+                        };
+                        (cavity, byte(attr >> 8), loose, crumb)
                     } else {
-                        (1.0, 0.0)
+                        (1.0, 0.0, s.loose > 0, 0.0)
                     };
-                    let a = mean_albedo * (1.0 + params.texture_contrast * tex);
+                    let mut a = mean_albedo * (1.0 + params.texture_contrast * tex);
+                    if s.loose > 0 {
+                        let lk = &params.loose;
+                        let share = s.loose as f32 / s.grains.max(1) as f32;
+                        a *= 1.0 - lk.darkening * share;
+                        if loose {
+                            a *= 1.0 + params.texture_contrast * lk.texture_gain * crumb;
+                            if gd < EMPTY_DEPTH_M && is_crack(grain_attr, idx, u, v, w, h) {
+                                a *= 1.0 - lk.crack_darkening;
+                            }
+                        }
+                    }
                     let albedo = (a + 0.5).clamp(1.0, 255.0) as u32;
                     let q = |x: f32| ((x * 0.5 + 0.5) * 255.0 + 0.5).clamp(0.0, 255.0) as u32;
                     let c = (cavity * 255.0 + 0.5) as u32;
@@ -366,6 +447,7 @@ mod tests {
             height_um: i * i,
             grains: i as i32,
             albedo: 1,
+            loose: (i % 3) as i32,
         }
     }
 
@@ -378,6 +460,7 @@ mod tests {
             s.height_um += wgt * v.height_um;
             s.grains += wgt as i32 * v.grains;
             s.albedo += wgt as i32 * v.albedo;
+            s.loose += wgt as i32 * v.loose;
         }
         s
     }

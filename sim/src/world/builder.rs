@@ -31,6 +31,7 @@ pub struct WorldBuilder {
     tool_shape: ToolShape,
     tool_limits: ToolLimits,
     tool_start_m: [f64; 3],
+    loose_sand: bool,
 }
 
 impl SandWorld {
@@ -50,6 +51,7 @@ impl SandWorld {
             tool_shape: ToolShape::default(),
             tool_limits: ToolLimits::default(),
             tool_start_m: [0.0, 0.0, f64::from(sandbox.wall_height_m)],
+            loose_sand: false,
         }
     }
 }
@@ -91,6 +93,13 @@ impl WorldBuilder {
         self
     }
 
+    /// Whether the sand starts loose (uncompacted, crumbly: every grain loose until the tool's
+    /// face presses it) rather than settled (the default).
+    pub fn loose_sand(mut self, loose: bool) -> Self {
+        self.loose_sand = loose;
+        self
+    }
+
     /// Checks every setting and every grain's place in the box, and builds the world.
     pub fn build(self) -> Result<SandWorld, SimError> {
         let WorldBuilder {
@@ -103,6 +112,7 @@ impl WorldBuilder {
             tool_shape,
             tool_limits,
             tool_start_m,
+            loose_sand,
         } = self;
         let centers_m = centers_m.as_slice();
         material.validate()?;
@@ -191,6 +201,7 @@ impl WorldBuilder {
                 collider,
                 center_m: [c[0] as f32, c[1] as f32, c[2] as f32],
                 albedo: rng.random_range(0.80f32..1.12),
+                loose: loose_sand,
             });
         }
 

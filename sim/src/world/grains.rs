@@ -24,6 +24,11 @@ pub(crate) struct Grains {
     speeds_m_per_s: Vec<f32>,
     /// The renderer's per-grain albedo multiplier, fixed at creation.
     albedo: Vec<f32>,
+    /// Whether the grain lies in loose sand (set at creation, cleared when the tool's face
+    /// presses it).
+    loose: Vec<bool>,
+    /// How many of `loose` are set (so that worlds without loose sand skip the press test).
+    loose_count: usize,
 }
 
 /// One grain as it is added.
@@ -33,6 +38,7 @@ pub(crate) struct NewGrain {
     pub(crate) collider: ColliderHandle,
     pub(crate) center_m: [f32; 3],
     pub(crate) albedo: f32,
+    pub(crate) loose: bool,
 }
 
 impl Grains {
@@ -46,6 +52,8 @@ impl Grains {
             centers_m: Vec::with_capacity(n),
             speeds_m_per_s: Vec::with_capacity(n),
             albedo: Vec::with_capacity(n),
+            loose: Vec::with_capacity(n),
+            loose_count: 0,
         }
     }
 
@@ -58,6 +66,8 @@ impl Grains {
         self.centers_m.push(g.center_m);
         self.speeds_m_per_s.push(0.0);
         self.albedo.push(g.albedo);
+        self.loose.push(g.loose);
+        self.loose_count += usize::from(g.loose);
     }
 
     /// Number of grains.
@@ -131,6 +141,31 @@ impl Grains {
         &self.albedo
     }
 
+    /// The loose-sand flags, in grain order.
+    pub(crate) fn loose_flags(&self) -> &[bool] {
+        &self.loose
+    }
+
+    /// Number of grains in loose sand.
+    pub(crate) fn loose_count(&self) -> usize {
+        self.loose_count
+    }
+
+    /// Marks grain `i` pressed (no longer loose); returns whether it was loose.
+    pub(crate) fn press(&mut self, i: usize) -> bool {
+        let was = std::mem::replace(&mut self.loose[i], false);
+        self.loose_count -= usize::from(was);
+        was
+    }
+
+    /// Replaces the loose-sand flags (a snapshot's). The length must match (the caller
+    /// checks).
+    pub(crate) fn replace_loose(&mut self, loose: Vec<bool>) {
+        debug_assert_eq!(loose.len(), self.len());
+        self.loose_count = loose.iter().filter(|l| **l).count();
+        self.loose = loose;
+    }
+
     /// Records grain `i`'s state read back from its body.
     pub(crate) fn set_state(&mut self, i: usize, center_m: [f32; 3], speed_m_per_s: f32) {
         self.centers_m[i] = center_m;
@@ -165,6 +200,8 @@ impl Grains {
         pick(&mut self.centers_m, &kept);
         pick(&mut self.speeds_m_per_s, &kept);
         pick(&mut self.albedo, &kept);
+        pick(&mut self.loose, &kept);
+        self.loose_count = self.loose.iter().filter(|l| **l).count();
         dropped
     }
 }
@@ -188,6 +225,7 @@ mod tests {
                 collider,
                 center_m: [i as f32, 0.0, 0.0],
                 albedo: i as f32,
+                loose: i % 2 == 1,
             });
         }
         g.set_dynamic_flag(2, false);
@@ -202,6 +240,10 @@ mod tests {
                 .all(|(a, b)| (a - b).abs() < 1e-6)
         );
         assert!(!g.is_dynamic(1) && g.is_dynamic(2));
+        assert_eq!(g.loose_flags(), &[false, false, true]);
+        assert_eq!(g.loose_count(), 1);
+        assert!(g.press(2) && !g.press(2));
+        assert_eq!(g.loose_count(), 0);
         assert_eq!(g.colliders().len(), 3);
     }
 }

@@ -1,7 +1,8 @@
 //! The sand world: Rapier sets holding a rigid sandbox, cohesive grains and a kinematic tool,
 //! and one `step`. Each other job has its own module: building the sets ([`builder`]), the
 //! per-grain columns (`grains`), the activity window that makes whole experiments affordable
-//! (`activity`), cohesion forces (`forces`), snapshots (`snapshot`), the counters (`stats`),
+//! (`activity`), cohesion forces (`forces`), loose sand pressed by the tool's face (`press`),
+//! snapshots (`snapshot`), the counters (`stats`),
 //! the scene helpers shared with the controller ([`workspace`]) and small worlds for tests
 //! ([`fixtures`]).
 
@@ -10,6 +11,7 @@ pub mod builder;
 pub mod fixtures;
 mod forces;
 mod grains;
+mod press;
 mod snapshot;
 mod stats;
 pub mod workspace;
@@ -112,6 +114,7 @@ impl SandWorld {
             .base_yaw_rad(scene.robot.base_yaw_rad)
             .seed(scene.seed)
             .tool_start_m(tool_start)
+            .loose_sand(scene.initial.is_loose())
             .build()
     }
 
@@ -170,6 +173,12 @@ impl SandWorld {
     /// Number of grains currently dynamic.
     pub fn dynamic_grains(&self) -> usize {
         self.grains.dynamic_count()
+    }
+
+    /// Which grains lie in loose sand (ground truth: the renderer draws them crumbly; a tap
+    /// presses those under the tool's face), in the order of [`SandWorld::grain_centers_m`].
+    pub fn loose_flags(&self) -> &[bool] {
+        self.grains.loose_flags()
     }
 
     /// Grain centres, world metres (ground truth: metrics only).
@@ -308,6 +317,11 @@ impl SandWorld {
             self.stats.kinematic_steps += 1;
         }
         self.tool = next;
+        if self.grains.loose_count() > 0 {
+            let t0 = std::time::Instant::now();
+            self.press_under_tool();
+            self.stats.press_wall_s += t0.elapsed().as_secs_f64();
+        }
         self.time_s += dt;
         StepInfo {
             time_s: self.time_s,
@@ -449,6 +463,7 @@ impl SandWorld {
                 centers_m: self.grains.centers_m(),
                 radius_m: self.material.grain_radius_m as f32,
                 albedo: self.grains.albedo(),
+                loose: self.grains.loose_flags(),
             },
             sandbox: self.sandbox,
             tool: self.tool.boxes(&self.tool_shape),

@@ -16,12 +16,13 @@ struct SnapshotData {
     colliders: Vec<ColliderHandle>,
     tool_body: RigidBodyHandle,
     dynamic: Vec<bool>,
+    loose: Vec<bool>,
     tool: ToolState,
     time_s: f64,
     stats: WorldStats,
 }
 
-const SNAPSHOT_VERSION: u32 = 3;
+const SNAPSHOT_VERSION: u32 = 4;
 
 #[derive(serde::Serialize)]
 struct SnapshotDataRef<'a> {
@@ -31,6 +32,7 @@ struct SnapshotDataRef<'a> {
     colliders: &'a [ColliderHandle],
     tool_body: RigidBodyHandle,
     dynamic: &'a [bool],
+    loose: &'a [bool],
     tool: ToolState,
     time_s: f64,
     stats: WorldStats,
@@ -78,6 +80,7 @@ impl SandWorld {
             colliders: self.grains.colliders(),
             tool_body: self.tool_body,
             dynamic: self.grains.dynamic_flags(),
+            loose: self.grains.loose_flags(),
             tool: self.tool,
             time_s: self.time_s,
             stats: self.stats,
@@ -101,7 +104,10 @@ impl SandWorld {
                 reason: format!("version {} (expected {SNAPSHOT_VERSION})", data.version),
             });
         }
-        if data.grains.len() != self.grains.len() || data.dynamic.len() != self.grains.len() {
+        if data.grains.len() != self.grains.len()
+            || data.dynamic.len() != self.grains.len()
+            || data.loose.len() != self.grains.len()
+        {
             return Err(SimError::SnapshotMismatch {
                 reason: format!(
                     "{} grains in the snapshot, {} in this world",
@@ -123,6 +129,7 @@ impl SandWorld {
         }
         self.grains
             .replace_handles(data.grains, data.colliders, data.dynamic);
+        self.grains.replace_loose(data.loose);
         self.tool_body = data.tool_body;
         self.tool = data.tool;
         self.time_s = data.time_s;

@@ -15,6 +15,9 @@ pub struct WorldStats {
     pub cohesion_wall_s: f64,
     /// Wall time in Rapier's pipeline step, seconds.
     pub rapier_wall_s: f64,
+    /// Wall time pressing the loose sand under the tool's face, seconds (0 without loose
+    /// sand).
+    pub press_wall_s: f64,
     /// Rapier's own split of its step, summed over the physics steps (from its profiler
     /// counters, which are on unless disabled through [`SandWorld::rapier_counters`](super::SandWorld::rapier_counters)).
     pub rapier_stages: RapierStages,
