@@ -114,6 +114,7 @@ fn bench_sim(c: &mut Criterion) {
             y_m: [-0.36, 0.36],
         },
         height_m: 0.022,
+        surface: None,
     };
     let config = SimConfig {
         settle_time_s: 0.05,

@@ -188,6 +188,19 @@ pub struct Pile {
     pub height_m: f64,
 }
 
+/// The state of the sand's surface: what a tap changes besides the height (the paper, Sect. 4:
+/// a tap "adjusts the height and compactness of the kinetic sand").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SandSurface {
+    /// Settled or smoothed sand, like the real flat beds (the look the camera is calibrated
+    /// on).
+    Settled,
+    /// Loose, uncompacted sand: crumbly, as poured or broken-up sand looks (`ref_tap2.png`
+    /// around its pressed square); the tool's face presses it.
+    Loose,
+}
+
 /// How the sand lies before the first image (grains settle before it is taken).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -199,6 +212,9 @@ pub enum InitialSand {
         region: RegionM,
         /// Bed height, metres.
         height_m: f64,
+        /// How its surface starts (absent: settled).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<SandSurface>,
     },
     /// Mounds of sand on an optional flat base layer: one pile in the upper part (tapping
     /// experiment 1), two piles on the sides (tapping experiment 3), a wide low pile (PT1),
@@ -211,6 +227,9 @@ pub enum InitialSand {
         base_height_m: f64,
         /// The mounds.
         piles: Vec<Pile>,
+        /// How its surface starts (absent: settled; sand heaped by hand may be loose).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<SandSurface>,
     },
     /// Loose, rough sand everywhere in the region (tapping experiment 2, PT2): a base height
     /// with seeded bumps.
@@ -221,6 +240,9 @@ pub enum InitialSand {
         mean_height_m: f64,
         /// Amplitude of the bumps, metres.
         roughness_m: f64,
+        /// How its surface starts (absent: loose).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<SandSurface>,
     },
 }
 
@@ -234,11 +256,20 @@ impl InitialSand {
         }
     }
 
-    /// Whether the sand starts loose (uncompacted and crumbly, as poured or broken-up sand
-    /// looks; `ref_tap2.png` around its pressed square): the [`InitialSand::Loose`] kind. The
-    /// other kinds are settled or smoothed sand, like the real flat beds.
+    /// How the sand's surface starts: the scene's `surface` where it names one, else loose for
+    /// the [`InitialSand::Loose`] kind and settled for the others.
+    pub fn surface(&self) -> SandSurface {
+        match self {
+            InitialSand::FlatBed { surface, .. } | InitialSand::Piles { surface, .. } => {
+                surface.unwrap_or(SandSurface::Settled)
+            }
+            InitialSand::Loose { surface, .. } => surface.unwrap_or(SandSurface::Loose),
+        }
+    }
+
+    /// Whether the sand starts loose ([`InitialSand::surface`]).
     pub fn is_loose(&self) -> bool {
-        matches!(self, InitialSand::Loose { .. })
+        self.surface() == SandSurface::Loose
     }
 
     /// The nominal top of the sand, metres: the bed's height, the highest pile (or the base

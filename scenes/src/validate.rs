@@ -243,7 +243,9 @@ impl Scene {
         }
 
         match &self.initial {
-            InitialSand::FlatBed { region, height_m } => {
+            InitialSand::FlatBed {
+                region, height_m, ..
+            } => {
                 c.region_inside("initial.region", region, half)?;
                 c.positive("initial.height_m", *height_m)?;
                 if *height_m < 2.0 * m.grain_radius_m {
@@ -260,6 +262,7 @@ impl Scene {
                 region,
                 base_height_m,
                 piles,
+                ..
             } => {
                 c.region_inside("initial.region", region, half)?;
                 c.non_negative("initial.base_height_m", *base_height_m)?;
@@ -276,6 +279,7 @@ impl Scene {
                 region,
                 mean_height_m,
                 roughness_m,
+                ..
             } => {
                 c.region_inside("initial.region", region, half)?;
                 c.positive("initial.mean_height_m", *mean_height_m)?;

@@ -97,3 +97,30 @@ fn schedule_repeats_its_last_entry() {
     assert_eq!(p.scheduled(1), p.schedule[0]);
     assert_eq!(p.scheduled(100), *p.schedule.last().expect("non-empty"));
 }
+
+#[test]
+fn the_initial_surface_is_the_kinds_unless_the_scene_names_one() {
+    use sandservo_scenes::SandSurface;
+    // A flat bed is settled; a loose bed loose (tap_2); either can be named.
+    let bed = Scene::builtin("push_small").expect("built in");
+    assert_eq!(bed.initial.surface(), SandSurface::Settled);
+    assert_eq!(
+        Scene::builtin("tap_2").expect("built in").initial.surface(),
+        SandSurface::Loose
+    );
+    let text = push_small_with(
+        "kind = \"flat_bed\"",
+        "kind = \"flat_bed\"\nsurface = \"loose\"",
+    );
+    let scene = Scene::from_toml_str(&text, Path::new("loose_bed.toml")).expect("valid");
+    assert!(scene.initial.is_loose());
+    // A surface the sand cannot have is refused, naming it.
+    let text = push_small_with(
+        "kind = \"flat_bed\"",
+        "kind = \"flat_bed\"\nsurface = \"wet\"",
+    );
+    let msg = Scene::from_toml_str(&text, Path::new("wet.toml"))
+        .expect_err("must be rejected")
+        .to_string();
+    assert!(msg.contains("wet") && msg.contains("wet.toml"), "{msg}");
+}

@@ -211,6 +211,7 @@ mod tests {
                 y_m: [-0.02, 0.02],
             },
             height_m: 0.02,
+            surface: None,
         };
         let g = grain_centers(&initial, 0.003, [0.2, 0.2], 1);
         assert!(!g.is_empty());

@@ -54,6 +54,7 @@ fn flat_bed_has_its_height_and_a_straight_contour() {
             y_m: [-0.06, 0.06],
         },
         height_m: 0.02,
+        surface: None,
     };
     let w = settled(&initial, 1);
     let hm = w.heightmap(0.002);
@@ -87,6 +88,7 @@ fn piles_are_higher_in_the_middle_than_at_their_feet() {
             region: whole(),
             base_height_m: 0.0,
             piles: piles.clone(),
+            surface: None,
         };
         let w = settled(&initial, 2);
         let hm = w.heightmap(0.002);
@@ -118,6 +120,7 @@ fn loose_sand_is_rough_and_seeded() {
         region: whole(),
         mean_height_m: 0.012,
         roughness_m: 0.008,
+        surface: None,
     };
     let a = init::grain_centers(&initial, 0.003, BOX, 9);
     assert_eq!(

@@ -88,6 +88,7 @@ fn bed(height_m: f64) -> InitialSand {
             y_m: [-0.04, 0.04],
         },
         height_m,
+        surface: None,
     }
 }
 
@@ -138,6 +139,7 @@ fn cut_wall_slump_mm(cohesion: bool) -> (f64, SandWorld) {
             y_m: [-0.03, 0.03],
         },
         height_m: 0.04,
+        surface: None,
     };
     let mut w = world(
         &initial,
@@ -283,6 +285,7 @@ fn tap_pile() -> InitialSand {
             radius_m: 0.04,
             height_m: 0.035,
         }],
+        surface: None,
     }
 }
 
@@ -511,6 +514,7 @@ fn long_bed_world_of(spec: &MaterialSpec, config: SimConfig, seed: u64) -> SandW
             y_m: [-0.07, 0.07],
         },
         height_m: 0.024,
+        surface: None,
     };
     world_of(&initial, [0.42, 0.18], spec, config, 0.0, seed)
 }
@@ -691,6 +695,7 @@ fn loose_world() -> SandWorld {
         },
         mean_height_m: 0.02,
         roughness_m: 0.006,
+        surface: None,
     };
     assert!(initial.is_loose());
     let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid material");
