@@ -122,5 +122,6 @@ fn the_initial_surface_is_the_kinds_unless_the_scene_names_one() {
     let msg = Scene::from_toml_str(&text, Path::new("wet.toml"))
         .expect_err("must be rejected")
         .to_string();
-    assert!(msg.contains("wet") && msg.contains("wet.toml"), "{msg}");
+    assert!(msg.contains("wet.toml"), "{msg}");
+    assert!(msg.contains("unknown variant `wet`"), "{msg}");
 }

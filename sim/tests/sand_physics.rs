@@ -709,7 +709,7 @@ fn loose_world() -> SandWorld {
         .base_yaw_rad(std::f64::consts::PI)
         .seed(11)
         .tool_start_m([0.05, 0.0, 0.07])
-        .loose_sand(initial.is_loose())
+        .surface(initial.surface())
         .build()
         .expect("valid world");
     w.settle(0.5, 1.5).expect("settles");

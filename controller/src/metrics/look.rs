@@ -106,9 +106,10 @@ pub fn region_texture(
 ) -> Result<RegionTexture> {
     let (w, h) = (img.width(), img.height());
     if u_px.is_empty() || v_px.is_empty() || u_px.end > w || v_px.end > h {
-        return Err(not_enough(&format!(
-            "region u {u_px:?} x v {v_px:?} is empty or outside the {w} x {h} image"
-        )));
+        return Err(ControllerError::InvalidParam {
+            name: "region_texture u_px, v_px",
+            reason: format!("u {u_px:?} x v {v_px:?} is empty or outside the {w} x {h} image"),
+        });
     }
     let src = cv::rgb_mat("region texture image", img)?;
     let mut hsv = Mat::default();

@@ -72,12 +72,16 @@ pub struct Appearance {
     /// Crumb cells across one grain radius (coarser than the sub-grain texture: the real
     /// crumbs are a few millimetres across).
     pub loose_crumb_cells_per_radius: f32,
-    /// Darkening of loose sand on the open cracks between its crumbs (about half of the
-    /// boundaries between neighbouring loose grains, one pixel wide), relative albedo before
+    /// Darkening of loose sand on the open cracks between its crumbs (one pixel wide, on
+    /// the boundaries between neighbouring loose grains), relative albedo before
     /// [`Appearance::albedo_contrast`] scales it: the lines of the real loose sand.
     pub loose_crack_darkening: f32,
-    /// Darkening of loose sand as a whole, relative albedo (`ref_tap2.png`'s pressed square
-    /// is 9.8 DN brighter than the loose sand next to it).
+    /// Share of the boundaries between neighbouring loose grains that are open cracks.
+    pub loose_open_crack_share: f32,
+    /// Darkening of loose sand as a whole, relative albedo before
+    /// [`Appearance::albedo_contrast`] scales it (0.03 draws it about 0.6 % darker; the
+    /// relief of loose sand already shades it more than a pressed patch: `ref_tap2.png`'s
+    /// pressed square is 9.8 DN brighter than the loose sand below it).
     pub loose_darkening: f32,
     /// Texture cells across one grain radius (a cell is about two pixels at `push_c`'s camera).
     pub texture_cells_per_radius: f32,
@@ -108,6 +112,7 @@ impl Default for Appearance {
             loose_texture_gain: 0.5,
             loose_crumb_cells_per_radius: 0.7,
             loose_crack_darkening: 0.5,
+            loose_open_crack_share: 0.45,
             loose_darkening: 0.03,
             texture_cells_per_radius: 2.5,
             surface_radius_radii: 2.5,
@@ -322,6 +327,12 @@ impl RenderConfig {
         in_range(
             "appearance.loose_crack_darkening",
             a.loose_crack_darkening,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "appearance.loose_open_crack_share",
+            a.loose_open_crack_share,
             0.0,
             1.0,
         )?;

@@ -56,14 +56,14 @@ fn mul(m: &[[f32; 4]; 4], p: [f32; 3]) -> [f32; 3] {
 
 /// The per-grain appearance the splat reads besides the centres.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Appearance<'a> {
+pub(crate) struct GrainLook<'a> {
     /// Albedo, one per grain.
     pub albedo: &'a [f32],
     /// Loose flags, one per grain (empty: none loose).
     pub loose: &'a [bool],
 }
 
-impl Appearance<'_> {
+impl GrainLook<'_> {
     fn loose(&self, i: usize) -> bool {
         self.loose.get(i).copied().unwrap_or(false)
     }
@@ -77,8 +77,8 @@ pub(crate) fn changed_pixels(
     cam: &SplatCamera,
     old_centers: &[[f32; 3]],
     new_centers: &[[f32; 3]],
-    old: Appearance<'_>,
-    new: Appearance<'_>,
+    old: GrainLook<'_>,
+    new: GrainLook<'_>,
     drawn_radius_m: f32,
 ) -> Option<(PixelRect, f32)> {
     let n = new_centers.len();

@@ -588,6 +588,7 @@ impl Renderer {
                     texture_gain: a.loose_texture_gain,
                     crack_darkening: a.loose_crack_darkening,
                     darkening: a.loose_darkening,
+                    open_crack_share: a.loose_open_crack_share,
                 },
             ),
         }
@@ -612,11 +613,11 @@ impl Renderer {
             &self.splat_camera,
             &self.cached.centers,
             view.grains.centers_m,
-            dirty::Appearance {
+            dirty::GrainLook {
                 albedo: &self.cached.albedo,
                 loose: &self.cached.loose,
             },
-            dirty::Appearance {
+            dirty::GrainLook {
                 albedo: view.grains.albedo,
                 loose: view.grains.loose,
             },

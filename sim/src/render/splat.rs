@@ -183,8 +183,8 @@ pub(crate) struct GrainLayer {
     pub packed: Vec<u32>,
     /// Z-depth of the nearest grain alone, metres.
     grain_depth_m: Vec<f32>,
-    /// The nearest grain alone: its albedo byte (`albedo * 127.5`, 0: no grain) and, in the
-    /// second byte, its sub-grain texture at this pixel (`-1..1` as `0..255`).
+    /// The nearest grain alone: its attribute word (0: no grain; the layout is at
+    /// [`surface::LOOSE_BIT`]).
     grain_attr: Vec<u32>,
     /// Grains drawn after culling (for statistics).
     pub drawn: usize,

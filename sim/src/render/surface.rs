@@ -19,10 +19,10 @@
 //!   its look exactly and sand that moved carries it;
 //! - a **cavity** term (how far the surface lies above the grain seen) darkens the gaps a
 //!   little;
-//! - **loose sand** (grains flagged loose in the view) is crumbly: its texture is stronger,
-//!   the gaps between its grains are dark cracks (the cavity term darkens its albedo), and it
-//!   is a little darker as a whole (the smoothed share of loose grains), so a pressed patch
-//!   in it shows smooth and brighter, as in the real `ref_tap2.png`.
+//! - **loose sand** (grains flagged loose in the view) is crumbly: it carries a coarser crumb
+//!   texture, some of the boundaries between its grains are dark one-pixel cracks, and it is
+//!   a little darker as a whole (the smoothed share of loose grains), so a pressed patch in it
+//!   shows smooth, as in the real `ref_tap2.png`.
 //!
 //! The sums are integers (heights in micrometres), so a pixel's result depends only on the
 //! grain buffers within [`surface_reach_px`] and not on which rectangle is recomputed: a
@@ -52,8 +52,10 @@ pub(crate) struct SurfaceParams {
 pub(crate) struct LooseLook {
     /// Texture amplitude over the settled sand's.
     pub texture_gain: f32,
-    /// Relative albedo lost where the cavity term is 1 (cracks between crumbs).
+    /// Relative albedo lost on an open crack (a boundary between two loose grains).
     pub crack_darkening: f32,
+    /// Share of those boundaries that are open cracks, `0..=1`.
+    pub open_crack_share: f32,
     /// Relative albedo lost where all the grains around are loose.
     pub darkening: f32,
 }
@@ -64,29 +66,43 @@ pub(crate) fn surface_reach_px(params: &SurfaceParams) -> usize {
     2 * params.radius_px + 1
 }
 
-/// Sums over a window: grains present, their heights (um), their albedo bytes, how many of
-/// them are loose.
+/// Sums over a window: grains present, their heights (um), their albedo bytes. (How many of
+/// them are loose is summed apart, only where the window has loose sand, so that frames of
+/// settled sand do not carry a fourth sum through the filter.)
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct Acc {
     height_um: i64,
     grains: i32,
     albedo: i32,
-    loose: i32,
 }
 
-impl Acc {
+/// What the tent filter sums: integer running sums, exact in any order.
+trait Summable: Copy + Default + Send + Sync {
+    fn add(&mut self, o: &Self);
+    fn sub(&mut self, o: &Self);
+}
+
+impl Summable for Acc {
     fn add(&mut self, o: &Acc) {
         self.height_um += o.height_um;
         self.grains += o.grains;
         self.albedo += o.albedo;
-        self.loose += o.loose;
     }
 
     fn sub(&mut self, o: &Acc) {
         self.height_um -= o.height_um;
         self.grains -= o.grains;
         self.albedo -= o.albedo;
-        self.loose -= o.loose;
+    }
+}
+
+impl Summable for i32 {
+    fn add(&mut self, o: &i32) {
+        *self += o;
+    }
+
+    fn sub(&mut self, o: &i32) {
+        *self -= o;
     }
 }
 
@@ -102,7 +118,7 @@ fn crumb_profile(c: f32) -> f32 {
 /// changes to another loose grain to the right or below (a boundary between two crumbs) and
 /// the pair's hash says this boundary is open. Grains are told apart by their albedo byte,
 /// so the cracks move with the grains and stay put when they do not.
-fn is_crack(attr: &[u32], idx: usize, u: usize, v: usize, w: usize, h: usize) -> bool {
+fn is_crack(attr: &[u32], idx: usize, [u, v, w, h]: [usize; 4], open_of_256: u64) -> bool {
     let key = |a: u32| a & 0xff;
     let me = attr[idx];
     let open = |other: u32| {
@@ -114,19 +130,19 @@ fn is_crack(attr: &[u32], idx: usize, u: usize, v: usize, w: usize, h: usize) ->
         } else {
             (key(me), key(other))
         };
-        // SplitMix-style mix of the pair; about 45 % of the boundaries are open.
+        // SplitMix-style mix of the pair: a pseudo-random byte per boundary.
         let mut z = (u64::from(lo) << 32 | u64::from(hi)).wrapping_add(0x9e37_79b9_7f4a_7c15);
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        (z >> 56) < OPEN_CRACKS_OF_256
+        (z >> 56) < open_of_256
     };
     (u + 1 < w && open(attr[idx + 1])) || (v + 1 < h && open(attr[idx + w]))
 }
 
-/// Of 256 boundaries between loose grains, how many are open cracks.
-const OPEN_CRACKS_OF_256: u64 = 115;
-
-/// The splat's attribute word holds the grain's loose flag in this bit.
+/// The splat's attribute word of a pixel, from the nearest grain seen (0: no grain): bits
+/// 0-7 its albedo byte (`albedo * 127.5`, at least 1), 8-15 its sub-grain texture there
+/// (`-1..1` as `0..255`), bit 16 ([`LOOSE_BIT`]) set when it is loose, 24-31 its crumb
+/// texture there (loose grains only; `-1..1` as `0..255`).
 pub(crate) const LOOSE_BIT: u32 = 1 << 16;
 
 /// How many taps of a 1-D tent (two boxes of half-width `r`, weights `1, 2, ..., 2r + 1,
@@ -160,16 +176,19 @@ pub(crate) struct SurfaceScratch {
     inside_v: Vec<i64>,
     /// Smoothed height of each pixel of the window grown by 1, m (NaN: not sand).
     height_m: Vec<f32>,
+    /// The loose grains' tent sums (as `horizontal` and `sums`), where there is loose sand.
+    loose_horizontal: Vec<i32>,
+    loose_sums: Vec<i32>,
 }
 
 /// The tent (two box filters of half-width `r`) along a line: `out[i]` is the tent-weighted
 /// sum of `input[i..=i + 4r]`, with `out.len() == input.len() - 4r`. One pass, the inner
 /// box's last `2r + 1` sums in `ring`. Integer running sums: exact in any order.
-fn tent_line(input: &[Acc], r: usize, ring: &mut Vec<Acc>, out: &mut [Acc]) {
+fn tent_line<T: Summable>(input: &[T], r: usize, ring: &mut Vec<T>, out: &mut [T]) {
     let n = 2 * r + 1;
     ring.clear();
-    ring.resize(n, Acc::default());
-    let (mut inner, mut outer) = (Acc::default(), Acc::default());
+    ring.resize(n, T::default());
+    let (mut inner, mut outer) = (T::default(), T::default());
     for (j, x) in input.iter().enumerate() {
         inner.add(x);
         if j >= n {
@@ -194,7 +213,7 @@ fn tent_line(input: &[Acc], r: usize, ring: &mut Vec<Acc>, out: &mut [Acc]) {
 /// The tent down the columns of a row-major `input` of rows `width` long: output row `j` is
 /// the tent-weighted sum of input rows `j..=j + 4r`. In parallel over bands of output rows,
 /// each starting its running sums afresh (integers: the same result for any banding).
-fn tent_columns(input: &[Acc], width: usize, r: usize, out: &mut [Acc]) {
+fn tent_columns<T: Summable>(input: &[T], width: usize, r: usize, out: &mut [T]) {
     let n = 2 * r + 1;
     let rows_out = out.len() / width;
     let band_rows = rows_out
@@ -206,9 +225,9 @@ fn tent_columns(input: &[Acc], width: usize, r: usize, out: &mut [Acc]) {
             let j0 = b * band_rows;
             let rows = band.len() / width;
             let row = |j: usize| &input[j * width..(j + 1) * width];
-            let mut inner = vec![Acc::default(); width];
-            let mut outer = vec![Acc::default(); width];
-            let mut ring = vec![Acc::default(); n * width];
+            let mut inner = vec![T::default(); width];
+            let mut outer = vec![T::default(); width];
+            let mut ring = vec![T::default(); n * width];
             for j in j0..j0 + rows + 2 * (n - 1) {
                 for (a, x) in inner.iter_mut().zip(row(j)) {
                     a.add(x);
@@ -243,7 +262,7 @@ fn tent_columns(input: &[Acc], width: usize, r: usize, out: &mut [Acc]) {
 pub(crate) struct GrainBuffers<'a> {
     /// Z-depth of the nearest grain, m ([`EMPTY_DEPTH_M`] where none).
     pub depth_m: &'a [f32],
-    /// Albedo byte and texture byte of the nearest grain.
+    /// The nearest grain's attribute word (layout: [`LOOSE_BIT`]).
     pub attr: &'a [u32],
     /// Z-depth of the box and table (ignored unless one entry per pixel).
     pub background_depth_m: &'a [f32],
@@ -318,7 +337,6 @@ pub(crate) fn reconstruct(
                                 height_um: ((cam_h - d) * 1e6).round() as i64,
                                 grains: 1,
                                 albedo: (grain_attr[idx] & 0xff) as i32,
-                                loose: i32::from(grain_attr[idx] & LOOSE_BIT != 0),
                             };
                         }
                     }
@@ -332,6 +350,45 @@ pub(crate) fn reconstruct(
     scratch.sums.clear();
     scratch.sums.resize(th * tw, Acc::default());
     tent_columns(&scratch.horizontal, tw, r, &mut scratch.sums);
+
+    // 2b. The same for the loose grains, where the window has any.
+    let window_rows = sv0.max(0) as usize..((sv0 + sh as isize).max(0) as usize).min(h);
+    let window_cols = su0.max(0) as usize..((su0 + sw as isize).max(0) as usize).min(w);
+    let has_loose = window_rows.clone().any(|v| {
+        grain_attr[v * w + window_cols.start..v * w + window_cols.end]
+            .iter()
+            .any(|a| a & LOOSE_BIT != 0)
+    });
+    scratch.loose_sums.clear();
+    if has_loose {
+        scratch.loose_horizontal.clear();
+        scratch.loose_horizontal.resize(sh * tw, 0);
+        scratch
+            .loose_horizontal
+            .par_chunks_mut(tw)
+            .enumerate()
+            .for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(src, ring), (j, out)| {
+                    src.clear();
+                    src.resize(sw, 0i32);
+                    let v = sv0 + j as isize;
+                    if v >= 0 && v < h as isize {
+                        for (i, s) in src.iter_mut().enumerate() {
+                            let u = su0 + i as isize;
+                            if u >= 0 && u < w as isize {
+                                let idx = v as usize * w + u as usize;
+                                let seen = grain_depth_m[idx] < EMPTY_DEPTH_M;
+                                *s = i32::from(seen && grain_attr[idx] & LOOSE_BIT != 0);
+                            }
+                        }
+                    }
+                    tent_line(src, r, ring, out);
+                },
+            );
+        scratch.loose_sums.resize(th * tw, 0);
+        tent_columns(&scratch.loose_horizontal, tw, r, &mut scratch.loose_sums);
+    }
 
     // 3. Smoothed height where the neighbourhood is at least half grain (of its part inside
     //    the image: the image border is no edge of the sand).
@@ -359,6 +416,8 @@ pub(crate) fn reconstruct(
     let inv_r = 1.0 / params.grain_radius_m.max(1e-6);
     let heights = &scratch.height_m;
     let sums = &scratch.sums;
+    let loose_sums = &scratch.loose_sums;
+    let open_of_256 = (params.loose.open_crack_share.clamp(0.0, 1.0) * 256.0).round() as u64;
     let background = (background_depth_m.len() == w * h).then_some(background_depth_m);
     let (u0, u1) = (rect.u0, rect.u1);
     depth_out[rect.v0 * w..rect.v1 * w]
@@ -392,6 +451,7 @@ pub(crate) fn reconstruct(
                     // The mean albedo byte of the grains around (s[0] > 0 on sand).
                     let s = sums[hc];
                     let mean_albedo = s.albedo as f32 / s.grains.max(1) as f32;
+                    let loose_around = loose_sums.get(hc).copied().unwrap_or(0);
                     let byte = |x: u32| (x & 0xff) as f32 / 127.5 - 1.0;
                     let (cavity, tex, loose, crumb) = if gd < EMPTY_DEPTH_M {
                         let raw_height = cam_h - gd;
@@ -405,16 +465,18 @@ pub(crate) fn reconstruct(
                         };
                         (cavity, byte(attr >> 8), loose, crumb)
                     } else {
-                        (1.0, 0.0, s.loose > 0, 0.0)
+                        (1.0, 0.0, loose_around > 0, 0.0)
                     };
                     let mut a = mean_albedo * (1.0 + params.texture_contrast * tex);
-                    if s.loose > 0 {
+                    if loose_around > 0 {
                         let lk = &params.loose;
-                        let share = s.loose as f32 / s.grains.max(1) as f32;
+                        let share = loose_around as f32 / s.grains.max(1) as f32;
                         a *= 1.0 - lk.darkening * share;
                         if loose {
                             a *= 1.0 + params.texture_contrast * lk.texture_gain * crumb;
-                            if gd < EMPTY_DEPTH_M && is_crack(grain_attr, idx, u, v, w, h) {
+                            if gd < EMPTY_DEPTH_M
+                                && is_crack(grain_attr, idx, [u, v, w, h], open_of_256)
+                            {
                                 a *= 1.0 - lk.crack_darkening;
                             }
                         }
@@ -447,7 +509,6 @@ mod tests {
             height_um: i * i,
             grains: i as i32,
             albedo: 1,
-            loose: (i % 3) as i32,
         }
     }
 
@@ -460,7 +521,6 @@ mod tests {
             s.height_um += wgt * v.height_um;
             s.grains += wgt as i32 * v.grains;
             s.albedo += wgt as i32 * v.albedo;
-            s.loose += wgt as i32 * v.loose;
         }
         s
     }

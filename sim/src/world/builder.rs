@@ -10,6 +10,7 @@ use crate::view::SandboxView;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
+use sandservo_scenes::SandSurface;
 
 /// Longest side of a sandbox, metres: a lab sandbox (the paper's is 0.46 x 0.36 m). It bounds
 /// the ground-truth heightmaps (2 mm cells: at most 2,500 x 2,500) and the neighbour grid.
@@ -31,7 +32,7 @@ pub struct WorldBuilder {
     tool_shape: ToolShape,
     tool_limits: ToolLimits,
     tool_start_m: [f64; 3],
-    loose_sand: bool,
+    surface: SandSurface,
 }
 
 impl SandWorld {
@@ -51,7 +52,7 @@ impl SandWorld {
             tool_shape: ToolShape::default(),
             tool_limits: ToolLimits::default(),
             tool_start_m: [0.0, 0.0, f64::from(sandbox.wall_height_m)],
-            loose_sand: false,
+            surface: SandSurface::Settled,
         }
     }
 }
@@ -93,10 +94,10 @@ impl WorldBuilder {
         self
     }
 
-    /// Whether the sand starts loose (uncompacted, crumbly: every grain loose until the tool's
-    /// face presses it) rather than settled (the default).
-    pub fn loose_sand(mut self, loose: bool) -> Self {
-        self.loose_sand = loose;
+    /// How the sand's surface starts: settled (the default) or loose (uncompacted, crumbly:
+    /// every grain loose until the tool's face presses it).
+    pub fn surface(mut self, surface: SandSurface) -> Self {
+        self.surface = surface;
         self
     }
 
@@ -112,7 +113,7 @@ impl WorldBuilder {
             tool_shape,
             tool_limits,
             tool_start_m,
-            loose_sand,
+            surface,
         } = self;
         let centers_m = centers_m.as_slice();
         material.validate()?;
@@ -201,7 +202,7 @@ impl WorldBuilder {
                 collider,
                 center_m: [c[0] as f32, c[1] as f32, c[2] as f32],
                 albedo: rng.random_range(0.80f32..1.12),
-                loose: loose_sand,
+                loose: surface == SandSurface::Loose,
             });
         }
 

@@ -152,10 +152,24 @@ impl Grains {
     }
 
     /// Marks grain `i` pressed (no longer loose); returns whether it was loose.
+    #[cfg(test)]
     pub(crate) fn press(&mut self, i: usize) -> bool {
         let was = std::mem::replace(&mut self.loose[i], false);
         self.loose_count -= usize::from(was);
         was
+    }
+
+    /// Marks pressed every loose grain whose centre satisfies `at(center)`; returns how many.
+    pub(crate) fn press_where(&mut self, mut at: impl FnMut(&[f32; 3]) -> bool) -> usize {
+        let mut n = 0;
+        for (l, c) in self.loose.iter_mut().zip(&self.centers_m) {
+            if *l && at(c) {
+                *l = false;
+                n += 1;
+            }
+        }
+        self.loose_count -= n;
+        n
     }
 
     /// Replaces the loose-sand flags (a snapshot's). The length must match (the caller

@@ -114,7 +114,7 @@ impl SandWorld {
             .base_yaw_rad(scene.robot.base_yaw_rad)
             .seed(scene.seed)
             .tool_start_m(tool_start)
-            .loose_sand(scene.initial.is_loose())
+            .surface(scene.initial.surface())
             .build()
     }
 

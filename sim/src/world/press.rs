@@ -6,10 +6,11 @@
 //! footprint, in the tip's frame) and its top comes within [`PRESS_DEPTH_RADII`] grain radii
 //! below the face: the grains the face touches and the layer just under them. A grain of a
 //! few millimetres stands for many real ones, and the face compacts the sand it comes down
-//! on, not single grains: pressing only the grains in contact left a third of the visible top
-//! under the face loose (grains the face pushed aside uncover the ones beneath, a grain's
-//! height or less lower). Pushes leave the state alone: the tip's face then runs along the floor,
-//! and the sand it moves keeps its look (the contour is what a push changes).
+//! on, not single grains (the grains the face pushes aside uncover the ones beneath, up to a
+//! grain's height lower, and those are the top the camera then sees). A push presses nothing
+//! as long as it comes down beside the sand, as the paper's pushes do (their start pixel lies
+//! outside the contour): its face then runs along the floor, and the sand it moves keeps its
+//! look.
 
 use super::SandWorld;
 
@@ -29,22 +30,15 @@ impl SandWorld {
         let p = self.tool.position_m.map(|x| x as f32);
         let (s, c) = (self.tool.yaw_rad as f32).sin_cos();
         let reach = PRESS_DEPTH_RADII * r;
-        let mut pressed = Vec::new();
-        for (i, g) in self.grains.centers_m().iter().enumerate() {
+        self.grains.press_where(|g| {
             let top_gap = p[2] - (g[2] + r);
             if g[2] >= p[2] || top_gap > reach {
-                continue;
+                return false;
             }
             let (dx, dy) = (g[0] - p[0], g[1] - p[1]);
             // Into the tip's frame (its yaw about z).
             let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
-            if lx.abs() <= hx && ly.abs() <= hy {
-                pressed.push(i);
-            }
-        }
-        pressed
-            .into_iter()
-            .filter(|&i| self.grains.press(i))
-            .count()
+            lx.abs() <= hx && ly.abs() <= hy
+        })
     }
 }
