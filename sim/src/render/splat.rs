@@ -241,7 +241,7 @@ impl SurfaceParams {
         let r = radius_m * radius_scale;
         let r_px = cam.fx * r / camera_height_m.max(1e-3);
         SurfaceParams {
-            radius_px: ((radius_radii * r_px).round() as usize).clamp(1, 64),
+            radius_px: ((radius_radii * r_px).round() as usize).clamp(1, surface::MAX_RADIUS_PX),
             camera_height_m,
             grain_radius_m: r,
             texture_contrast,

@@ -34,7 +34,8 @@ use rayon::prelude::*;
 /// How the surface is reconstructed, fixed for one renderer and grain radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SurfaceParams {
-    /// Half-width of each of the two box filters, pixels (the tent reaches twice as far).
+    /// Half-width of each of the two box filters, pixels (the tent reaches twice as far), at
+    /// most [`MAX_RADIUS_PX`].
     pub radius_px: usize,
     /// Camera height above the floor, m (height = this minus the z-depth).
     pub camera_height_m: f32,
@@ -59,6 +60,12 @@ pub(crate) struct LooseLook {
     /// Relative albedo lost where all the grains around are loose.
     pub darkening: f32,
 }
+
+/// The widest box filter, pixels: the 2-D tent's weights sum to `(2 r + 1)^4`, and the albedo
+/// bytes' sum (up to 255 times that) must fit the `i32` of the sums; at 24 px it reaches
+/// 1.5e9. (The default surface, 2.5 drawn radii, is 13 px on the letters' camera.)
+pub(crate) const MAX_RADIUS_PX: usize = 24;
+const _: () = assert!((2 * MAX_RADIUS_PX + 1).pow(4) * 255 <= i32::MAX as usize);
 
 /// How far, in pixels, a change of the grain buffers at one pixel can change the surface:
 /// the tent filter's reach plus one pixel for the normals' central differences.
