@@ -284,6 +284,58 @@ pub(crate) struct SurfaceOut<'a> {
     pub packed: &'a mut [u32],
 }
 
+/// Where the tent filter runs: a source window of the image (pixels outside the image count
+/// for nothing) and the output window it gives, `4 r` smaller each way.
+#[derive(Debug, Clone, Copy)]
+struct TentWindow {
+    /// Image pixel of the source window's first column and row (may lie outside the image).
+    origin: [isize; 2],
+    /// Source window width and height.
+    source: [usize; 2],
+    /// Output window width and height.
+    out: [usize; 2],
+    /// Image width and height.
+    image: [usize; 2],
+    /// Box half-width, pixels.
+    r: usize,
+}
+
+impl TentWindow {
+    /// The tent of `pixel(image index)` over the window: along the rows into `horizontal`, in
+    /// parallel over rows, then down the columns into `sums` (both resized here).
+    fn tent<T: Summable>(
+        &self,
+        horizontal: &mut Vec<T>,
+        sums: &mut Vec<T>,
+        pixel: impl Fn(usize) -> T + Sync,
+    ) {
+        let ([u0, v0], [sw, sh], [tw, th], [w, h]) =
+            (self.origin, self.source, self.out, self.image);
+        horizontal.clear();
+        horizontal.resize(sh * tw, T::default());
+        horizontal.par_chunks_mut(tw).enumerate().for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(src, ring), (j, out)| {
+                src.clear();
+                src.resize(sw, T::default());
+                let v = v0 + j as isize;
+                if v >= 0 && v < h as isize {
+                    for (i, s) in src.iter_mut().enumerate() {
+                        let u = u0 + i as isize;
+                        if u >= 0 && u < w as isize {
+                            *s = pixel(v as usize * w + u as usize);
+                        }
+                    }
+                }
+                tent_line(src, self.r, ring, out);
+            },
+        );
+        sums.clear();
+        sums.resize(th * tw, T::default());
+        tent_columns(horizontal, tw, self.r, sums);
+    }
+}
+
 /// Reconstructs the surface over `rect` from the splat's buffers, writing every pixel of
 /// `rect` of `out`.
 pub(crate) fn reconstruct(
@@ -317,46 +369,27 @@ pub(crate) fn reconstruct(
     let (sw, sh) = (hw + 2 * reach, hh + 2 * reach);
     let cam_h = params.camera_height_m;
 
-    // 1. The tent along rows, in parallel over the window's rows, from the grains seen.
-    let tw = hw;
-    scratch.horizontal.clear();
-    scratch.horizontal.resize(sh * tw, Acc::default());
-    scratch
-        .horizontal
-        .par_chunks_mut(tw)
-        .enumerate()
-        .for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(src, ring), (j, out)| {
-                src.clear();
-                src.resize(sw, Acc::default());
-                let v = sv0 + j as isize;
-                if v >= 0 && v < h as isize {
-                    for (i, s) in src.iter_mut().enumerate() {
-                        let u = su0 + i as isize;
-                        if u < 0 || u >= w as isize {
-                            continue;
-                        }
-                        let idx = v as usize * w + u as usize;
-                        let d = grain_depth_m[idx];
-                        if d < EMPTY_DEPTH_M {
-                            *s = Acc {
-                                height_um: ((cam_h - d) * 1e6).round() as i64,
-                                grains: 1,
-                                albedo: (grain_attr[idx] & 0xff) as i32,
-                            };
-                        }
-                    }
-                }
-                tent_line(src, r, ring, out);
-            },
-        );
-
-    // 2. The tent down the columns.
-    let th = hh;
-    scratch.sums.clear();
-    scratch.sums.resize(th * tw, Acc::default());
-    tent_columns(&scratch.horizontal, tw, r, &mut scratch.sums);
+    // 1-2. The tent along rows, then down the columns, of what the grains seen contribute.
+    let window = TentWindow {
+        origin: [su0, sv0],
+        source: [sw, sh],
+        out: [hw, hh],
+        image: [w, h],
+        r,
+    };
+    let (tw, th) = (hw, hh);
+    window.tent(&mut scratch.horizontal, &mut scratch.sums, |idx| {
+        let d = grain_depth_m[idx];
+        if d < EMPTY_DEPTH_M {
+            Acc {
+                height_um: ((cam_h - d) * 1e6).round() as i64,
+                grains: 1,
+                albedo: (grain_attr[idx] & 0xff) as i32,
+            }
+        } else {
+            Acc::default()
+        }
+    });
 
     // 2b. The same for the loose grains, where the window has any.
     let window_rows = sv0.max(0) as usize..((sv0 + sh as isize).max(0) as usize).min(h);
@@ -368,33 +401,14 @@ pub(crate) fn reconstruct(
     });
     scratch.loose_sums.clear();
     if has_loose {
-        scratch.loose_horizontal.clear();
-        scratch.loose_horizontal.resize(sh * tw, 0);
-        scratch
-            .loose_horizontal
-            .par_chunks_mut(tw)
-            .enumerate()
-            .for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(src, ring), (j, out)| {
-                    src.clear();
-                    src.resize(sw, 0i32);
-                    let v = sv0 + j as isize;
-                    if v >= 0 && v < h as isize {
-                        for (i, s) in src.iter_mut().enumerate() {
-                            let u = su0 + i as isize;
-                            if u >= 0 && u < w as isize {
-                                let idx = v as usize * w + u as usize;
-                                let seen = grain_depth_m[idx] < EMPTY_DEPTH_M;
-                                *s = i32::from(seen && grain_attr[idx] & LOOSE_BIT != 0);
-                            }
-                        }
-                    }
-                    tent_line(src, r, ring, out);
-                },
-            );
-        scratch.loose_sums.resize(th * tw, 0);
-        tent_columns(&scratch.loose_horizontal, tw, r, &mut scratch.loose_sums);
+        window.tent(
+            &mut scratch.loose_horizontal,
+            &mut scratch.loose_sums,
+            |idx| {
+                let seen = grain_depth_m[idx] < EMPTY_DEPTH_M;
+                i32::from(seen && grain_attr[idx] & LOOSE_BIT != 0)
+            },
+        );
     }
 
     // 3. Smoothed height where the neighbourhood is at least half grain (of its part inside
