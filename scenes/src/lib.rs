@@ -300,14 +300,18 @@ impl InitialSand {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ScriptedAction {
-    /// Push the tool along the floor from `from_m` to `to_m` (tool bottom at `depth_m` above
-    /// the floor), then lift it.
+    /// Push the tool along the floor from `from_m` to `to_m` (tool bottom at the robot's
+    /// `push_height_m` above the floor), then lift it.
     Push {
         /// Start point on the floor, world metres.
         from_m: [f64; 2],
         /// End point on the floor, world metres.
         to_m: [f64; 2],
-        /// Tool yaw during the push, radians (0: tool's long side along world `y`).
+        /// Tool yaw in the world during the push, radians: the tool turns to it at travel
+        /// height above `from_m`, at the robot's `yaw_rate_rad_per_s`. At 0 the tip's 20 mm
+        /// side lies along world `y` (its 24 mm side along `x`), so a push along `x` has a
+        /// face 20 mm wide; at `yaw = atan2(dy, dx) - pi` the same face leads a push along
+        /// `(dx, dy)`.
         #[serde(default)]
         yaw_rad: f64,
     },

@@ -21,6 +21,8 @@ pub struct ScriptParams {
     pub speed_xy_m_per_s: f64,
     /// Vertical speed, m/s.
     pub speed_z_m_per_s: f64,
+    /// Yaw rate while turning the tool to a push's yaw, rad/s.
+    pub yaw_rate_rad_per_s: f64,
     /// Longest wait for the sand to settle after an action, seconds.
     pub settle_max_s: f64,
 }
@@ -34,6 +36,7 @@ impl ScriptParams {
             tap_height_m: robot.tap_height_m,
             speed_xy_m_per_s: robot.speed_xy_m_per_s,
             speed_z_m_per_s: robot.speed_z_m_per_s,
+            yaw_rate_rad_per_s: robot.yaw_rate_rad_per_s,
             settle_max_s: 2.0,
         }
     }
@@ -83,8 +86,68 @@ pub fn move_to(
     }
 }
 
+/// How close a scripted turn brings the tool to its yaw, radians (0.06 deg: 0.01 mm at the
+/// tip's corners).
+const YAW_TOLERANCE_RAD: f64 = 1e-3;
+
+/// Turns the tool in place to the world yaw `yaw_rad` at up to `rate_rad_per_s`, by yaw-rate
+/// commands, the shorter way round; returns when within 1e-3 rad and still (at
+/// once, without a step, when it is there already). Fails after `timeout_s`.
+pub fn turn_to(
+    world: &mut SandWorld,
+    yaw_rad: f64,
+    rate_rad_per_s: f64,
+    timeout_s: f64,
+) -> Result<(), SimError> {
+    if !yaw_rad.is_finite() {
+        return Err(invalid("script yaw", "must be finite"));
+    }
+    if !(rate_rad_per_s.is_finite() && rate_rad_per_s > 0.0) {
+        return Err(invalid(
+            "script yaw rate",
+            format!("must be positive, got {rate_rad_per_s}"),
+        ));
+    }
+    let dt = world.config().dt_s;
+    let start = world.time_s();
+    let error = |w: &SandWorld| {
+        let e = (yaw_rad - w.tool_state().yaw_rad).rem_euclid(std::f64::consts::TAU);
+        if e > std::f64::consts::PI {
+            e - std::f64::consts::TAU
+        } else {
+            e
+        }
+    };
+    loop {
+        let e = error(world);
+        let still = world.tool_state().yaw_rate_rad_per_s.abs() * dt < YAW_TOLERANCE_RAD;
+        if e.abs() < YAW_TOLERANCE_RAD && still {
+            if world.tool_state().command != ToolCommand::STOP {
+                world.set_command(ToolCommand::STOP)?;
+                world.step();
+            }
+            return Ok(());
+        }
+        if world.time_s() - start > timeout_s {
+            world.stop_tool();
+            return Err(invalid(
+                "script",
+                format!("tool did not turn to yaw {yaw_rad} rad within {timeout_s} s"),
+            ));
+        }
+        // Constant rate, slowing only within the last step so as not to overshoot.
+        let wz = (e / dt).clamp(-rate_rad_per_s, rate_rad_per_s);
+        world.set_command(ToolCommand {
+            wz_rad_per_s: wz,
+            ..ToolCommand::STOP
+        })?;
+        world.step();
+    }
+}
+
 /// Runs one scripted action: lift to travel height, travel, act, lift; then lets the sand
-/// settle (at most `settle_max_s`).
+/// settle (at most `settle_max_s`). A push first turns the tool, at travel height above its
+/// start, to its yaw; a tap keeps the yaw the tool has.
 pub fn run_action(
     world: &mut SandWorld,
     action: &ScriptedAction,
@@ -99,9 +162,10 @@ pub fn run_action(
         ScriptedAction::Push {
             from_m,
             to_m,
-            yaw_rad: _,
+            yaw_rad,
         } => {
             move_to(world, [from_m[0], from_m[1], travel], vxy, vz, timeout)?;
+            turn_to(world, yaw_rad, params.yaw_rate_rad_per_s, timeout)?;
             move_to(
                 world,
                 [from_m[0], from_m[1], params.push_height_m],

@@ -23,6 +23,7 @@ fn push(w: &mut SandWorld) {
         tap_height_m: 0.008,
         speed_xy_m_per_s: 0.05,
         speed_z_m_per_s: 0.05,
+        yaw_rate_rad_per_s: 1.0,
         settle_max_s: 1.0,
     };
     run_action(

@@ -18,6 +18,7 @@ fn params() -> ScriptParams {
         tap_height_m: 0.008,
         speed_xy_m_per_s: 0.05,
         speed_z_m_per_s: 0.05,
+        yaw_rate_rad_per_s: 1.0,
         settle_max_s: 2.0,
     }
 }
@@ -684,6 +685,62 @@ fn two_pushes_one_tool_width_apart_leave_no_ridge_between_them() {
         &SimConfig::default(),
     );
     assert!(mean <= 0.10, "union {:.1} % covered", 100.0 * mean);
+}
+
+/// Width of the notch a scripted 5 cm push along `-x` at `yaw_rad` cuts into a straight
+/// contour (the 2 mm strips along `y` whose cells over the notch's depth are at most half
+/// covered), m, and the tool's yaw after the push.
+fn scripted_notch_width_m(yaw_rad: f64) -> (f64, f64) {
+    let mut w = long_bed_world_of(&MaterialSpec::default(), SimConfig::default(), 11);
+    let push = ScriptedAction::Push {
+        from_m: [0.04, 0.0],
+        to_m: [-0.05 + 0.012, 0.0],
+        yaw_rad,
+    };
+    run_action(&mut w, &push, &params()).expect("the push runs");
+    assert_no_grain_lost(&w);
+    let x = [-0.04, -0.008];
+    let mut cleared = 0usize;
+    let mut y = -0.03;
+    while y < 0.03 - 1e-9 {
+        if covered_fraction(&w, x, [y, y + 0.002], 0.003) <= 0.5 {
+            cleared += 1;
+        }
+        y += 0.002;
+    }
+    eprintln!(
+        "scripted push at yaw {yaw_rad:.3} rad: {}",
+        strip_profile(&w, x, [-0.03, 0.03], 0.003)
+    );
+    (cleared as f64 * 0.002, w.tool_state().yaw_rad)
+}
+
+#[test]
+fn a_scripted_push_turns_the_tool_to_its_yaw() {
+    // At yaw 0 the tip's 20 mm side faces the push; turned by 45 deg its corner leads and it
+    // sweeps 24 sin 45 + 20 cos 45 = 31 mm across. The notch must widen by well over a grain
+    // diameter (6 mm); a push that ignores its yaw cuts the same notch twice.
+    let (straight, yaw_straight) = scripted_notch_width_m(0.0);
+    let quarter = std::f64::consts::FRAC_PI_4;
+    let (turned, yaw_turned) = scripted_notch_width_m(quarter);
+    eprintln!(
+        "notch {:.0} mm at yaw 0, {:.0} mm at 45 deg",
+        straight * 1e3,
+        turned * 1e3
+    );
+    assert!(yaw_straight.abs() < 2e-3, "yaw {yaw_straight}");
+    assert!((yaw_turned - quarter).abs() < 2e-3, "yaw {yaw_turned}");
+    assert!(
+        (0.016..=0.026).contains(&straight),
+        "the 20 mm face cuts a {:.0} mm notch",
+        straight * 1e3
+    );
+    assert!(
+        turned >= straight + 0.006,
+        "turned 45 deg: {:.0} mm against {:.0} mm",
+        turned * 1e3,
+        straight * 1e3
+    );
 }
 
 /// Loose, rough sand (tapping experiment 2's kind), built loose.
