@@ -13,9 +13,13 @@ numbers move by a few px and a few hundredths of roughness between rounds and be
 check the result with other seeds (`--seed`) before adopting it.
 
 Usage: scripts/calibrate_letter.py LETTER ROUNDS [--spacing-mm 6] [--seed S]
-                                   [--keep-lanes] [--state FILE]
+                                   [--keep-lanes | --radial] [--state FILE]
   --keep-lanes: keep the rows of the scene's own pushes (the E's slot pushes, placed so that
   the 2 cm tool stays inside the slots) and calibrate only where they end.
+  --radial: pushes along the real letter's inward normal instead of horizontal lanes, one
+  every SPACING mm of its arclength, the tool turned (`yaw_rad`) so that its 2 cm face leads,
+  as a hand shapes a bay (the C: `push_c 4 --radial --spacing-mm 12.22 --seed 3`); each
+  lane's end moves along its push by 0.8 of the error at its row over the push's u share.
   LETTER: push_c | push_e | push_sigma
 Writes OUT_DIR/LETTER.toml (a copy of scenes/scenes/LETTER.toml with the new actions) and
 OUT_DIR/LETTER_desired.png each round (OUT_DIR: --out, default /tmp/calibrate-letter).
@@ -74,6 +78,36 @@ def lanes(target_u, spacing_m, corr):
     return [p for p in out if p is not None]
 
 
+def radial_lanes(target_u, spacing_m, corr):
+    """Pushes along the real letter's inward normal (the contour smoothed over sigma 20 px),
+    one every spacing_m of its arclength, the tool turned so that its 2 cm face leads, each
+    ending with its face on the letter, moved by the lane's correction along the push:
+    (index, row, start, end, yaw)."""
+    v = np.arange(len(target_u), dtype=float)
+    u = cv2.GaussianBlur(target_u.reshape(-1, 1).astype(np.float64), (1, 0), 20,
+                         borderType=cv2.BORDER_REPLICATE).ravel()
+    x, y = (u - U_CENTRE) * M_PER_PX, (V_CENTRE - v) * M_PER_PX
+    tx, ty = np.gradient(x), np.gradient(y)
+    norm = np.hypot(tx, ty)
+    # Inward (towards the sand, -u): the tangent (tx, ty) runs down the image (ty < 0); its
+    # right-hand normal (ty, -tx) has x < 0.
+    dx, dy = ty / norm, -tx / norm
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    out = []
+    for i, s in enumerate(np.arange(0.0, arc[-1] + 1e-9, spacing_m)):
+        k = int(np.clip(np.searchsorted(arc, s), 0, len(v) - 1))
+        if U_INITIAL - target_u[k] < 4:
+            continue
+        d = np.array([dx[k], dy[k]])
+        end = np.array([x[k], y[k]]) + (corr.get(str(i), 0.0) - TOOL_HALF_X_M) * d
+        # Start outside the bed: the centre beyond x = START_X_M along -d.
+        length = (START_X_M - end[0]) / max(-d[0], 0.3)
+        start = end - length * d
+        yaw = float((np.arctan2(d[1], d[0]) - np.pi + np.pi) % (2 * np.pi) - np.pi)
+        out.append((i, float(v[k]), list(start), list(end), yaw, float(-d[0])))
+    return out
+
+
 def scene_lanes(src, target_u, corr):
     """The scene's own horizontal pushes (their rows kept, their ends calibrated)."""
     ys = [float(y) for y in re.findall(r'from_m = \[[-0-9.]+, ([-0-9.]+)\]', src)]
@@ -89,6 +123,8 @@ def main():
     ap.add_argument("--seed", type=int)
     ap.add_argument("--keep-lanes", action="store_true",
                     help="calibrate the scene's own pushes (their rows), not a lane grid")
+    ap.add_argument("--radial", action="store_true",
+                    help="pushes along the letter's inward normal, the tool turned to face them")
     ap.add_argument("--state", help="JSON file of the lane corrections (kept between runs)")
     ap.add_argument("--out", default="/tmp/calibrate-letter")
     ap.add_argument("--bin", default=os.path.join(
@@ -103,11 +139,15 @@ def main():
     corr = json.load(open(state)) if os.path.exists(state) else {}
     src = open(os.path.join(ROOT, f"scenes/scenes/{a.letter}.toml")).read()
     for r in range(a.rounds):
-        pushes = (scene_lanes(src, target, corr) if a.keep_lanes
-                  else lanes(target, a.spacing_mm / 1000, corr))
+        if a.radial:
+            pushes = radial_lanes(target, a.spacing_mm / 1000, corr)
+        else:
+            pushes = [p + (0.0, 1.0) for p in (scene_lanes(src, target, corr) if a.keep_lanes
+                                               else lanes(target, a.spacing_mm / 1000, corr))]
         actions = "\n".join(
             f'  {{ kind = "push", from_m = [{s[0]:.4f}, {s[1]:.4f}], '
-            f'to_m = [{e[0]:.4f}, {e[1]:.4f}] }},' for _, _, s, e in pushes)
+            f'to_m = [{e[0]:.4f}, {e[1]:.4f}]' + (f', yaw_rad = {yaw:.4f}' if yaw else '')
+            + ' },' for _, _, s, e, yaw, _ in pushes)
         scene = os.path.join(a.out, f"{a.letter}.toml")
         with open(scene, "w") as f:
             f.write(re.sub(r"actions = \[\n.*?\n\]", "actions = [\n" + actions + "\n]", src,
@@ -121,11 +161,12 @@ def main():
         du = np.mean([abs(prof[v] - u) for v, u in zip(rows, real_u)])
         print(f"round {r}: {len(pushes)} pushes, mean |du| {du:.1f} px, roughness {rough:.3f}",
               flush=True)
-        for i, v, _, _ in pushes:
+        for i, v, _, _, _, along_u in pushes:
             lo, hi = max(0, int(v) - 6), min(480, int(v) + 7)
             err_px = np.mean(prof[lo:hi]) - np.mean(target[lo:hi])  # > 0: not deep enough
-            corr[str(i)] = float(np.clip(corr.get(str(i), 0.0) + 0.8 * err_px * M_PER_PX,
-                                         -0.03, 0.05))
+            # A move along the push moves the contour along u by its u share.
+            step = 0.8 * err_px * M_PER_PX / max(along_u, 0.5)
+            corr[str(i)] = float(np.clip(corr.get(str(i), 0.0) + step, -0.03, 0.05))
         json.dump(corr, open(state, "w"))
 
 

@@ -60,14 +60,21 @@ fn the_real_c_profile_is_what_ref_c_shows() {
     assert!(du < 1.0, "{test}: ref_C.png's profile is {p:?}");
 }
 
-/// Builds the letter `name` (seed 1, the real camera) and checks that its desired image's
-/// contour matches `real` within [`MAX_MEAN_DU_PX`], and that its initial and desired images
-/// meet the camera's look contract (the letters are the full-size scenes: their pushed
-/// contours must be as smooth as the real pushed ones).
-fn check_letter(test: &str, name: &str, real: impl Fn(&RealProfiles) -> &Vec<u32>) {
+/// Builds the letter `name` (the scene's seed, or `seed`: the packing and the camera noise;
+/// the real camera) and checks that its desired image's contour matches `real` within
+/// [`MAX_MEAN_DU_PX`], and that its initial and desired images meet the camera's look
+/// contract (the letters are the full-size scenes: their pushed contours must be as smooth
+/// as the real pushed ones).
+fn check_letter(
+    test: &str,
+    name: &str,
+    seed: Option<u64>,
+    real: impl Fn(&RealProfiles) -> &Vec<u32>,
+) {
     let profiles = real_profiles();
     let real = real(&profiles);
-    let scene = Scene::builtin(name).expect("letter scene");
+    let mut scene = Scene::builtin(name).expect("letter scene");
+    scene.seed = seed.unwrap_or(scene.seed);
     let render = RenderConfig {
         effects: CameraEffects::realsense(scene.seed),
         ..RenderConfig::default()
@@ -101,16 +108,35 @@ fn check_letter(test: &str, name: &str, real: impl Fn(&RealProfiles) -> &Vec<u32
 
 #[test]
 fn the_c_matches_the_real_c_and_looks_real() {
-    check_letter("the_c_matches_the_real_c_and_looks_real", "push_c", |p| {
-        &p.push_c
-    });
+    check_letter(
+        "the_c_matches_the_real_c_and_looks_real",
+        "push_c",
+        None,
+        |p| &p.push_c,
+    );
+}
+
+#[test]
+fn the_c_is_as_smooth_on_the_packing_that_roughened_its_former_lanes() {
+    // Seed 3: the C made of horizontal lanes measured roughness 1.161 there (a staircase of
+    // lane ends whose shade fell out of the sand mask in patches); pushed along the letter's
+    // normal it measures 1.05-1.07.
+    check_letter(
+        "the_c_is_as_smooth_on_the_packing_that_roughened_its_former_lanes",
+        "push_c",
+        Some(3),
+        |p| &p.push_c,
+    );
 }
 
 #[test]
 fn the_e_matches_the_real_e_and_looks_real() {
-    check_letter("the_e_matches_the_real_e_and_looks_real", "push_e", |p| {
-        &p.push_e
-    });
+    check_letter(
+        "the_e_matches_the_real_e_and_looks_real",
+        "push_e",
+        None,
+        |p| &p.push_e,
+    );
 }
 
 #[test]
@@ -118,6 +144,7 @@ fn the_sigma_matches_the_real_sigma_and_looks_real() {
     check_letter(
         "the_sigma_matches_the_real_sigma_and_looks_real",
         "push_sigma",
+        None,
         |p| &p.push_sigma,
     );
 }
