@@ -42,6 +42,32 @@ impl ScriptParams {
     }
 }
 
+/// What a scripted motion does at each step: the command to hold for the next physics step,
+/// or `None` once it has arrived (having made any last step itself).
+type Control<'a> = dyn FnMut(&mut SandWorld) -> Result<Option<ToolCommand>, SimError> + 'a;
+
+/// Steps `world` under `control` until it arrives; after `timeout_s` of simulated time stops
+/// the tool and fails with `late`'s account of where the tool got to.
+fn drive(
+    world: &mut SandWorld,
+    timeout_s: f64,
+    late: &dyn Fn(&SandWorld) -> String,
+    control: &mut Control<'_>,
+) -> Result<(), SimError> {
+    let start = world.time_s();
+    loop {
+        let Some(command) = control(world)? else {
+            return Ok(());
+        };
+        if world.time_s() - start > timeout_s {
+            world.stop_tool();
+            return Err(invalid("script", late(world)));
+        }
+        world.set_command(command)?;
+        world.step();
+    }
+}
+
 /// Moves the tool centre point in a straight line to `target_m` (world), yaw kept, at the given
 /// speeds, by velocity commands; returns when within 0.1 mm. Fails after `timeout_s`.
 pub fn move_to(
@@ -55,23 +81,19 @@ pub fn move_to(
         return Err(invalid("script target", "must be finite"));
     }
     let dt = world.config().dt_s;
-    let start = world.time_s();
     let yaw = world.base_yaw_rad();
-    loop {
+    let late = |w: &SandWorld| {
+        let p = w.tool_state().position_m;
+        format!("tool did not reach {target_m:?} within {timeout_s} s (at {p:?})")
+    };
+    drive(world, timeout_s, &late, &mut |world| {
         let p = world.tool_state().position_m;
         let e = [target_m[0] - p[0], target_m[1] - p[1], target_m[2] - p[2]];
         let exy = e[0].hypot(e[1]);
         if exy < 1e-4 && e[2].abs() < 1e-4 {
             world.set_command(ToolCommand::STOP)?;
             world.step();
-            return Ok(());
-        }
-        if world.time_s() - start > timeout_s {
-            world.stop_tool();
-            return Err(invalid(
-                "script",
-                format!("tool did not reach {target_m:?} within {timeout_s} s (at {p:?})"),
-            ));
+            return Ok(None);
         }
         // Constant speed, slowing only within the last step so as not to overshoot.
         let vxy = (exy / dt).min(speed_xy_m_per_s);
@@ -81,9 +103,8 @@ pub fn move_to(
             (0.0, 0.0)
         };
         let vz = (e[2] / dt).clamp(-speed_z_m_per_s, speed_z_m_per_s);
-        world.set_command(ToolCommand::from_world(wx, wy, vz, yaw))?;
-        world.step();
-    }
+        Ok(Some(ToolCommand::from_world(wx, wy, vz, yaw)))
+    })
 }
 
 /// How close a scripted turn brings the tool to its yaw, radians (0.06 deg: 0.01 mm at the
@@ -91,8 +112,8 @@ pub fn move_to(
 const YAW_TOLERANCE_RAD: f64 = 1e-3;
 
 /// Turns the tool in place to the world yaw `yaw_rad` at up to `rate_rad_per_s`, by yaw-rate
-/// commands, the shorter way round; returns when within 1e-3 rad and still (at
-/// once, without a step, when it is there already). Fails after `timeout_s`.
+/// commands, the shorter way round; returns when within 1e-3 rad and still (at once, without
+/// a step, when it is there already). Fails after `timeout_s`.
 pub fn turn_to(
     world: &mut SandWorld,
     yaw_rad: f64,
@@ -109,40 +130,30 @@ pub fn turn_to(
         ));
     }
     let dt = world.config().dt_s;
-    let start = world.time_s();
-    let error = |w: &SandWorld| {
-        let e = (yaw_rad - w.tool_state().yaw_rad).rem_euclid(std::f64::consts::TAU);
-        if e > std::f64::consts::PI {
+    let late =
+        |_: &SandWorld| format!("tool did not turn to yaw {yaw_rad} rad within {timeout_s} s");
+    drive(world, timeout_s, &late, &mut |world| {
+        let e = (yaw_rad - world.tool_state().yaw_rad).rem_euclid(std::f64::consts::TAU);
+        let e = if e > std::f64::consts::PI {
             e - std::f64::consts::TAU
         } else {
             e
-        }
-    };
-    loop {
-        let e = error(world);
+        };
         let still = world.tool_state().yaw_rate_rad_per_s.abs() * dt < YAW_TOLERANCE_RAD;
         if e.abs() < YAW_TOLERANCE_RAD && still {
             if world.tool_state().command != ToolCommand::STOP {
                 world.set_command(ToolCommand::STOP)?;
                 world.step();
             }
-            return Ok(());
-        }
-        if world.time_s() - start > timeout_s {
-            world.stop_tool();
-            return Err(invalid(
-                "script",
-                format!("tool did not turn to yaw {yaw_rad} rad within {timeout_s} s"),
-            ));
+            return Ok(None);
         }
         // Constant rate, slowing only within the last step so as not to overshoot.
         let wz = (e / dt).clamp(-rate_rad_per_s, rate_rad_per_s);
-        world.set_command(ToolCommand {
+        Ok(Some(ToolCommand {
             wz_rad_per_s: wz,
             ..ToolCommand::STOP
-        })?;
-        world.step();
-    }
+        }))
+    })
 }
 
 /// Runs one scripted action: lift to travel height, travel, act, lift; then lets the sand
