@@ -82,7 +82,7 @@ def radial_lanes(target_u, spacing_m, corr):
     """Pushes along the real letter's inward normal (the contour smoothed over sigma 20 px),
     one every spacing_m of its arclength, the tool turned so that its 2 cm face leads, each
     ending with its face on the letter, moved by the lane's correction along the push:
-    (index, row, start, end, yaw)."""
+    (index, row, start, end, yaw, the push's share along -u)."""
     v = np.arange(len(target_u), dtype=float)
     u = cv2.GaussianBlur(target_u.reshape(-1, 1).astype(np.float64), (1, 0), 20,
                          borderType=cv2.BORDER_REPLICATE).ravel()
@@ -103,7 +103,8 @@ def radial_lanes(target_u, spacing_m, corr):
         # Start outside the bed: the centre beyond x = START_X_M along -d.
         length = (START_X_M - end[0]) / max(-d[0], 0.3)
         start = end - length * d
-        yaw = float((np.arctan2(d[1], d[0]) - np.pi + np.pi) % (2 * np.pi) - np.pi)
+        # The face leads when the tool is turned half a turn from the push's direction.
+        yaw = float(np.arctan2(d[1], d[0]) % (2 * np.pi) - np.pi)
         out.append((i, float(v[k]), list(start), list(end), yaw, float(-d[0])))
     return out
 
