@@ -62,7 +62,7 @@ fn real_images_satisfy_the_look_contract() {
 }
 
 /// `ref_tap2.png`'s pressed square (inside the square tap_2's script presses too: taps at
-/// x -0.025..0.035 m, y 0.055..0.135 m, ~u 260-396, v 5-167 px on tap_2's camera), and the
+/// x -0.025..0.035 m, y 0.045..0.125 m, ~u 258-399, v 11-181 px on tap_2's camera), and the
 /// loose sand left of it and below it, pixels `[u0, u1, v0, v1]`.
 const PRESSED_SQUARE_PX: [u32; 4] = [285, 395, 25, 165];
 const LOOSE_LEFT_PX: [u32; 4] = [150, 250, 25, 165];
