@@ -1,6 +1,6 @@
 //! Rendered images look like the real ones: the look statistics (luminance autocorrelation,
 //! high-pass and V std, contour roughness, floor noise) of the settled initial state and the
-//! desired state on two packings of the C, `tap_2` and `pt_3` fall inside the real images'
+//! desired state on two packings of the C, `tap_1`, `tap_2` and `pt_3` fall inside the real images
 //! ranges (every letter's, on seed 1, in `tests/letter_scenes.rs`), and the real images
 //! themselves satisfy the contract (so it measures what the real camera shows). A tapped
 //! square in loose sand shows smoother than the sand around it, on the real camera and on
@@ -16,9 +16,10 @@ use sandservo::sim::render::ENV_REQUIRE_ADAPTER;
 /// The full-size scenes whose error scale is checked: the C (a build of a letter takes ~1 min,
 /// and the three letters measure alike, README "The camera against the real one"), and of the
 /// tapping and the push+tap experiments the one whose `e(I_1, I*)` lies nearest the scale's
-/// lower bound (`tap_2` 0.502, `pt_3` 0.509 on seed 1; README "Tapping and push+tap").
+/// lower bound (`tap_1` and `pt_3` 0.509 on seed 1; README "Tapping and push+tap"), and
+/// `tap_2`, whose pressed square is checked against its loose sand.
 fn full_size_scenes() -> Vec<Scene> {
-    ["push_c", "tap_2", "pt_3"]
+    ["push_c", "tap_1", "tap_2", "pt_3"]
         .into_iter()
         .map(|n| Scene::builtin(n).expect("built in"))
         .collect()
