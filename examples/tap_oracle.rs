@@ -50,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let desired = world.heightmap(TRUTH_CELL_M);
     let desired_shape = desired.box_mean(TRUTH_SHAPE_WINDOW_M);
 
-    // A candidate pixel as the controller would tap it, on the floor plane at `z*`.
+    // A candidate pixel as the controller would tap it, on the plane of the tool's contact, `z*`.
     let to_world = |p: [f64; 2]| -> Option<[f64; 2]> {
         let [u, v] = clip_point_px(p, &workspace, size, controller.servo.image_margin_px);
         camera
@@ -88,10 +88,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let first = report(&world);
         let mut line = Vec::new();
         for _ in 0..taps {
-            let now = world.heightmap(TRUTH_CELL_M);
+            let excess = squared_excess(&world.heightmap(TRUTH_CELL_M), &desired);
+            // Every candidate's window lies inside the grid, so ranking by the mean over the
+            // tip's cells ranks by their sum.
             let best = candidates
                 .iter()
-                .map(|&c| (c, excess_under(&now, &desired, c, [half[0], half[1]])))
+                .map(|&c| {
+                    let x = [c[0] - half[0], c[0] + half[0]];
+                    let y = [c[1] - half[1], c[1] + half[1]];
+                    (c, excess.mean_in(x, y))
+                })
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             let Some((at_m, _)) = best else { break };
             run_action(
@@ -120,21 +126,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// The sum of the squared height above the desired state over the cells under a tip of half
-/// extents `half_m` centred at `at_m` (yaw 0), m².
-fn excess_under(now: &Heightmap, desired: &Heightmap, at_m: [f64; 2], half_m: [f64; 2]) -> f64 {
-    let mut sum = 0.0;
-    for j in 0..now.ny {
-        for i in 0..now.nx {
-            let [x, y] = now.cell_center_m(i, j);
-            if (x - at_m[0]).abs() <= half_m[0] && (y - at_m[1]).abs() <= half_m[1] {
-                let k = j * now.nx + i;
-                let e = now.height_m[k] - desired.height_m[k];
-                if e > 0.0 {
-                    sum += e * e;
-                }
-            }
-        }
+/// The squared height of `now` above `desired` in each cell (0 where it is not above), m².
+fn squared_excess(now: &Heightmap, desired: &Heightmap) -> Heightmap {
+    let mut out = now.clone();
+    for (h, d) in out.height_m.iter_mut().zip(&desired.height_m) {
+        *h = (*h - d).max(0.0).powi(2);
     }
-    sum
+    out
 }
