@@ -40,6 +40,9 @@ enum Command {
     Suite(cli::suite::Args),
     /// Parameter sweeps: local on all cores, sharded, on Slurm; resumable; merged.
     Sweep(cli::sweep::Args),
+    /// Real pushes replayed in the simulator, scored against the real after-contours;
+    /// the sand calibrated on them.
+    Pushes(cli::pushes::Args),
 }
 
 fn main() -> Result<()> {
@@ -57,5 +60,6 @@ fn main() -> Result<()> {
         Command::BenchPolicies(args) => cli::bench_policies::run(&args),
         Command::Suite(args) => cli::suite::run(&args),
         Command::Sweep(args) => cli::sweep::run(&args),
+        Command::Pushes(args) => cli::pushes::run(&args),
     }
 }

@@ -244,6 +244,52 @@ pub enum InitialSand {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         surface: Option<SandSurface>,
     },
+    /// A flat bed whose outline follows a contour given in image pixels (a real push's
+    /// before-contour, issue 38): the contour is mapped through the scene's camera onto the
+    /// bed's top plane and continued straight beyond its two ends (along its end segments),
+    /// and the sand lies on the side of it that holds `sand_px`, inside `region`.
+    Contour {
+        /// The floor region the sand is clipped to.
+        region: RegionM,
+        /// Bed height, metres.
+        height_m: f64,
+        /// The outline, ordered along the edge, image pixels (at least 2 points).
+        contour_px: Vec<[f64; 2]>,
+        /// A pixel on the sand's side of the outline.
+        sand_px: [f64; 2],
+        /// How its surface starts (absent: settled).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<SandSurface>,
+    },
+    /// A flat bed whose outline is a photograph's sand mask (the controller's own
+    /// segmentation of a real top-down image, such as `ref.png`), mapped through the scene's
+    /// camera onto the bed's top plane. The application resolves it to an
+    /// [`InitialSand::Outline`] before the simulator builds it (the simulator has no vision).
+    Image {
+        /// The floor region the sand is clipped to.
+        region: RegionM,
+        /// Bed height, metres.
+        height_m: f64,
+        /// The photograph (PNG, the camera's size), relative to the scene file.
+        path: PathBuf,
+        /// How its surface starts (absent: settled).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<SandSurface>,
+    },
+    /// A flat bed inside closed polygons given in image pixels (even-odd: a polygon inside
+    /// another is a hole), mapped through the scene's camera onto the bed's top plane: what
+    /// an [`InitialSand::Image`] bed resolves to.
+    Outline {
+        /// The floor region the sand is clipped to.
+        region: RegionM,
+        /// Bed height, metres.
+        height_m: f64,
+        /// Closed polygons, image pixels (each at least 3 points).
+        polygons_px: Vec<Vec<[f64; 2]>>,
+        /// How its surface starts (absent: settled).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<SandSurface>,
+    },
 }
 
 impl InitialSand {
@@ -252,7 +298,10 @@ impl InitialSand {
         match self {
             InitialSand::FlatBed { region, .. }
             | InitialSand::Piles { region, .. }
-            | InitialSand::Loose { region, .. } => *region,
+            | InitialSand::Loose { region, .. }
+            | InitialSand::Contour { region, .. }
+            | InitialSand::Image { region, .. }
+            | InitialSand::Outline { region, .. } => *region,
         }
     }
 
@@ -260,9 +309,11 @@ impl InitialSand {
     /// the [`InitialSand::Loose`] kind and settled for the others.
     pub fn surface(&self) -> SandSurface {
         match self {
-            InitialSand::FlatBed { surface, .. } | InitialSand::Piles { surface, .. } => {
-                surface.unwrap_or(SandSurface::Settled)
-            }
+            InitialSand::FlatBed { surface, .. }
+            | InitialSand::Piles { surface, .. }
+            | InitialSand::Contour { surface, .. }
+            | InitialSand::Image { surface, .. }
+            | InitialSand::Outline { surface, .. } => surface.unwrap_or(SandSurface::Settled),
             InitialSand::Loose { surface, .. } => surface.unwrap_or(SandSurface::Loose),
         }
     }
@@ -277,7 +328,10 @@ impl InitialSand {
     /// one; where a few overlap the sand can rise somewhat higher).
     pub fn top_height_m(&self) -> f64 {
         match self {
-            InitialSand::FlatBed { height_m, .. } => *height_m,
+            InitialSand::FlatBed { height_m, .. }
+            | InitialSand::Contour { height_m, .. }
+            | InitialSand::Image { height_m, .. }
+            | InitialSand::Outline { height_m, .. } => *height_m,
             InitialSand::Piles {
                 base_height_m,
                 piles,
@@ -572,6 +626,12 @@ impl Scene {
             message: e.to_string(),
         })?;
         if let Target::Image { path } = &mut scene.target
+            && path.is_relative()
+            && let Some(dir) = origin.parent()
+        {
+            *path = dir.join(&*path);
+        }
+        if let InitialSand::Image { path, .. } = &mut scene.initial
             && path.is_relative()
             && let Some(dir) = origin.parent()
         {

@@ -12,6 +12,10 @@ pub const HOME_MARGIN_PX: f64 = 20.0;
 /// below this a full-size bed needs tens of millions of them (see the world's grain limit).
 pub const MIN_GRAIN_RADIUS_M: f64 = 0.0005;
 
+/// Most points read in one pixel outline of an initial bed (a photograph's sand mask traced
+/// at one pixel has a few thousand).
+pub const MAX_OUTLINE_POINTS: usize = 100_000;
+
 /// Everything that can be wrong with a scene.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
@@ -141,6 +145,62 @@ impl Checker<'_> {
                     region.y_m, -half[1], half[1]
                 ),
             ));
+        }
+        Ok(())
+    }
+
+    /// A bed height: positive and at least a grain diameter.
+    fn bed_height(&self, field: &str, height_m: f64, radius_m: f64) -> Result<(), SceneError> {
+        self.positive(field, height_m)?;
+        if height_m < 2.0 * radius_m {
+            return Err(self.fail(
+                field,
+                format!(
+                    "{height_m} m is less than one grain diameter ({} m)",
+                    2.0 * radius_m
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// At least `min` finite pixels, each inside the `size_px` image; consecutive points
+    /// distinct.
+    fn pixels(
+        &self,
+        field: &str,
+        points: &[[f64; 2]],
+        min: usize,
+        size_px: [u32; 2],
+    ) -> Result<(), SceneError> {
+        if points.len() < min {
+            return Err(self.fail(
+                field,
+                format!("{} point(s); at least {min} are needed", points.len()),
+            ));
+        }
+        if points.len() > MAX_OUTLINE_POINTS {
+            return Err(self.fail(
+                field,
+                format!(
+                    "{} points; at most {MAX_OUTLINE_POINTS} are read",
+                    points.len()
+                ),
+            ));
+        }
+        let (w, h) = (f64::from(size_px[0]), f64::from(size_px[1]));
+        for (i, p) in points.iter().enumerate() {
+            self.finite(&format!("{field}[{i}]"), p[0])?;
+            self.finite(&format!("{field}[{i}]"), p[1])?;
+            if p[0] < 0.0 || p[0] > w - 1.0 || p[1] < 0.0 || p[1] > h - 1.0 {
+                return Err(self.fail(
+                    &format!("{field}[{i}]"),
+                    format!("{p:?} lies outside the {w} x {h} px image"),
+                ));
+            }
+        }
+        if min >= 2 && points.windows(2).all(|w| w[0] == w[1]) {
+            return Err(self.fail(field, "all points are the same: no outline"));
         }
         Ok(())
     }
@@ -284,6 +344,60 @@ impl Scene {
                 c.region_inside("initial.region", region, half)?;
                 c.positive("initial.mean_height_m", *mean_height_m)?;
                 c.non_negative("initial.roughness_m", *roughness_m)?;
+            }
+            InitialSand::Contour {
+                region,
+                height_m,
+                contour_px,
+                sand_px,
+                ..
+            } => {
+                c.region_inside("initial.region", region, half)?;
+                c.bed_height("initial.height_m", *height_m, m.grain_radius_m)?;
+                c.pixels(
+                    "initial.contour_px",
+                    contour_px,
+                    2,
+                    [self.camera.width_px, self.camera.height_px],
+                )?;
+                c.pixels(
+                    "initial.sand_px",
+                    std::slice::from_ref(sand_px),
+                    1,
+                    [self.camera.width_px, self.camera.height_px],
+                )?;
+            }
+            InitialSand::Image {
+                region,
+                height_m,
+                path,
+                ..
+            } => {
+                c.region_inside("initial.region", region, half)?;
+                c.bed_height("initial.height_m", *height_m, m.grain_radius_m)?;
+                if path.as_os_str().is_empty() {
+                    return Err(c.fail("initial.path", "must name an image file"));
+                }
+            }
+            InitialSand::Outline {
+                region,
+                height_m,
+                polygons_px,
+                ..
+            } => {
+                c.region_inside("initial.region", region, half)?;
+                c.bed_height("initial.height_m", *height_m, m.grain_radius_m)?;
+                if polygons_px.is_empty() {
+                    return Err(c.fail("initial.polygons_px", "no polygons: no sand"));
+                }
+                for (i, poly) in polygons_px.iter().enumerate() {
+                    c.pixels(
+                        &format!("initial.polygons_px[{i}]"),
+                        poly,
+                        3,
+                        [self.camera.width_px, self.camera.height_px],
+                    )?;
+                }
             }
         }
         let top = self.initial.top_height_m();

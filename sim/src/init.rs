@@ -8,6 +8,9 @@
 //! where `SHRINK` is the loose-to-settled height ratio, so the settled bed has the scene's
 //! height.
 
+use crate::SimError;
+use crate::camera::Camera;
+use crate::outline::{Footprint, PixelOutline};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sandservo_scenes::{InitialSand, RegionM};
@@ -56,7 +59,7 @@ pub fn check_grain_budget(
     initial: &InitialSand,
     radius_m: f64,
     inner_size_m: [f64; 2],
-) -> Result<(), crate::SimError> {
+) -> Result<(), SimError> {
     let n = estimated_grain_count(initial, radius_m, inner_size_m);
     if !(n.is_finite() && n <= MAX_GRAINS as f64) {
         return Err(crate::error::invalid(
@@ -71,14 +74,69 @@ pub fn check_grain_budget(
     Ok(())
 }
 
-/// Height of the initial sand's surface at `(x, y)`, metres (0 outside its region).
-pub fn surface_height_m(initial: &InitialSand, bumps: &[Bump], x: f64, y: f64) -> f64 {
+/// Where an initial sand given in image pixels ([`InitialSand::Contour`],
+/// [`InitialSand::Outline`]) lies on the floor: its outline seen through the scene's camera on
+/// the bed's top plane. `None` for the kinds given in metres. An [`InitialSand::Image`] bed
+/// must have been resolved to an outline by the application (which has the vision), and is an
+/// error here.
+pub fn footprint(initial: &InitialSand, camera: &Camera) -> Result<Option<Footprint>, SimError> {
+    let size = [camera.width_px(), camera.height_px()];
+    let (outline, height_m) = match initial {
+        InitialSand::Contour {
+            contour_px,
+            sand_px,
+            height_m,
+            ..
+        } => (
+            PixelOutline::open_contour(contour_px, *sand_px, size)?,
+            *height_m,
+        ),
+        InitialSand::Outline {
+            polygons_px,
+            height_m,
+            ..
+        } => (PixelOutline::polygons(polygons_px.clone())?, *height_m),
+        InitialSand::Image { path, .. } => {
+            return Err(crate::error::invalid(
+                "initial",
+                format!(
+                    "kind = \"image\" ({}) is traced by the controller's vision: load the \
+                     scene through `sandservo::beds` (the CLI does), which turns it into an \
+                     outline",
+                    path.display()
+                ),
+            ));
+        }
+        InitialSand::FlatBed { .. } | InitialSand::Piles { .. } | InitialSand::Loose { .. } => {
+            return Ok(None);
+        }
+    };
+    Ok(Some(Footprint::new(outline, camera.clone(), height_m)))
+}
+
+/// Height of the initial sand's surface at `(x, y)`, metres (0 outside its region, and for a
+/// bed given in pixels, outside its `footprint`).
+pub fn surface_height_m(
+    initial: &InitialSand,
+    bumps: &[Bump],
+    footprint: Option<&Footprint>,
+    x: f64,
+    y: f64,
+) -> f64 {
     let r = initial.region();
     if x < r.x_m[0] || x > r.x_m[1] || y < r.y_m[0] || y > r.y_m[1] {
         return 0.0;
     }
     match initial {
         InitialSand::FlatBed { height_m, .. } => *height_m,
+        InitialSand::Contour { height_m, .. } | InitialSand::Outline { height_m, .. } => {
+            if footprint.is_some_and(|f| f.contains(x, y)) {
+                *height_m
+            } else {
+                0.0
+            }
+        }
+        InitialSand::Image { .. } => 0.0,
         InitialSand::Piles {
             base_height_m,
             piles,
@@ -141,13 +199,30 @@ pub fn bumps(initial: &InitialSand, seed: u64) -> Vec<Bump> {
         .collect()
 }
 
-/// Grain centres filling the initial sand, clipped to the sandbox interior.
+/// Grain centres filling the initial sand, clipped to the sandbox interior. A bed given in
+/// image pixels needs the scene's `camera` ([`footprint`]); the others ignore it.
 pub fn grain_centers(
     initial: &InitialSand,
+    camera: Option<&Camera>,
     radius_m: f64,
     inner_size_m: [f64; 2],
     seed: u64,
-) -> Vec<[f64; 3]> {
+) -> Result<Vec<[f64; 3]>, SimError> {
+    let footprint = match camera {
+        Some(camera) => footprint(initial, camera)?,
+        None => None,
+    };
+    if footprint.is_none()
+        && matches!(
+            initial,
+            InitialSand::Contour { .. } | InitialSand::Outline { .. } | InitialSand::Image { .. }
+        )
+    {
+        return Err(crate::error::invalid(
+            "initial",
+            "a bed given in image pixels needs the scene's camera",
+        ));
+    }
     let bumps = bumps(initial, seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let region = initial.region();
@@ -170,12 +245,12 @@ pub fn grain_centers(
         while y <= y_hi + 1e-12 {
             let mut x = x_lo + off;
             while x <= x_hi + 1e-12 {
-                let h = surface_height_m(initial, &bumps, x, y);
+                let h = surface_height_m(initial, &bumps, footprint.as_ref(), x, y);
                 // The grain's top must lie under the surface (half a radius of tolerance).
                 if h > 0.0 && z + 0.5 * r <= h / SHRINK {
                     if out.len() > MAX_GRAINS {
                         // Over the budget: the world builder refuses it; stop allocating.
-                        return out;
+                        return Ok(out);
                     }
                     out.push([
                         x + rng.random_range(-jitter..jitter),
@@ -196,7 +271,7 @@ pub fn grain_centers(
             break;
         }
     }
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -213,13 +288,16 @@ mod tests {
             height_m: 0.02,
             surface: None,
         };
-        let g = grain_centers(&initial, 0.003, [0.2, 0.2], 1);
+        let g = grain_centers(&initial, None, 0.003, [0.2, 0.2], 1).expect("grains");
         assert!(!g.is_empty());
         for p in &g {
             assert!(p[0] >= -0.05 - 0.001 && p[0] <= 0.001, "{p:?}");
             assert!(p[2] + 0.003 <= 0.02 / SHRINK + 0.0015, "{p:?}");
         }
         // Same seed, same grains.
-        assert_eq!(g, grain_centers(&initial, 0.003, [0.2, 0.2], 1));
+        assert_eq!(
+            g,
+            grain_centers(&initial, None, 0.003, [0.2, 0.2], 1).expect("grains")
+        );
     }
 }

@@ -10,6 +10,7 @@ mod cohesion;
 pub mod error;
 pub mod init;
 pub mod material;
+pub mod outline;
 pub mod render;
 pub mod scenario;
 pub mod script;

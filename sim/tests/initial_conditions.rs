@@ -10,7 +10,8 @@ const BOX: [f64; 2] = [0.16, 0.12];
 
 fn settled(initial: &InitialSand, seed: u64) -> SandWorld {
     let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid");
-    let centers = init::grain_centers(initial, material.grain_radius_m, BOX, seed);
+    let centers =
+        init::grain_centers(initial, None, material.grain_radius_m, BOX, seed).expect("grains");
     assert!(!centers.is_empty(), "{initial:?} makes grains");
     let mut w = SandWorld::builder(
         material,
@@ -122,15 +123,15 @@ fn loose_sand_is_rough_and_seeded() {
         roughness_m: 0.008,
         surface: None,
     };
-    let a = init::grain_centers(&initial, 0.003, BOX, 9);
+    let a = init::grain_centers(&initial, None, 0.003, BOX, 9).expect("grains");
     assert_eq!(
         a,
-        init::grain_centers(&initial, 0.003, BOX, 9),
+        init::grain_centers(&initial, None, 0.003, BOX, 9).expect("grains"),
         "same seed, same sand"
     );
     assert_ne!(
         a,
-        init::grain_centers(&initial, 0.003, BOX, 10),
+        init::grain_centers(&initial, None, 0.003, BOX, 10).expect("grains"),
         "another seed, other sand"
     );
     let w = settled(&initial, 9);

@@ -64,7 +64,8 @@ fn world_of(
     seed: u64,
 ) -> SandWorld {
     let material = SandMaterial::from_spec(spec).expect("valid material");
-    let mut centers = init::grain_centers(initial, material.grain_radius_m, box_m, seed);
+    let mut centers =
+        init::grain_centers(initial, None, material.grain_radius_m, box_m, seed).expect("grains");
     centers[0][0] += nudge_m;
     let sandbox = SandboxView {
         inner_size_m: [box_m[0] as f32, box_m[1] as f32],
@@ -756,7 +757,8 @@ fn loose_world() -> SandWorld {
     };
     assert!(initial.is_loose());
     let material = SandMaterial::from_spec(&MaterialSpec::default()).expect("valid material");
-    let centers = init::grain_centers(&initial, material.grain_radius_m, BOX, 11);
+    let centers =
+        init::grain_centers(&initial, None, material.grain_radius_m, BOX, 11).expect("grains");
     let sandbox = SandboxView {
         inner_size_m: [BOX[0] as f32, BOX[1] as f32],
         wall_height_m: 0.06,

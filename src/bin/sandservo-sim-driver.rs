@@ -37,7 +37,8 @@ struct Args {
 fn main() -> Result<()> {
     let args = Args::parse();
     let arm = ArmConfig::from_path(&args.arm)?;
-    let mut scene = Scene::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
+    let mut scene =
+        sandservo::beds::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
     if let Some(seed) = args.seed {
         scene.seed = seed;
     }

@@ -9,7 +9,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use sandservo::controller::plant::interrupt::StopRequest;
 use sandservo::controller::set_opencv_threads;
 use sandservo::policy_bench::{CellResult, PolicyBench, format_table};
-use sandservo::scenes::{PushStrategy, Scene, TerminationRule};
+use sandservo::scenes::{PushStrategy, TerminationRule};
 
 const AFTER_HELP: &str = "\
 Runs every (scene, strategy, seed) as a whole experiment (as `sandservo run`), one per core by
@@ -72,7 +72,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let mut scenes = Vec::new();
     for name in &args.scenes {
-        let mut scene = Scene::load(name).with_context(|| format!("scene `{name}`"))?;
+        let mut scene = sandservo::beds::load(name).with_context(|| format!("scene `{name}`"))?;
         if let Some(k) = args.max_iters {
             scene.protocol.max_iterations = k;
         }

@@ -128,7 +128,8 @@ fn record_demos(
     overwrite: bool,
 ) -> Result<()> {
     let t0 = Instant::now();
-    let mut scene = Scene::load(scene_name).with_context(|| format!("scene `{scene_name}`"))?;
+    let mut scene =
+        sandservo::beds::load(scene_name).with_context(|| format!("scene `{scene_name}`"))?;
     if let Some(s) = seed {
         scene.seed = s;
     }

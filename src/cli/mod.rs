@@ -9,6 +9,7 @@ use sandservo::scenes::{MAX_SCENE_FILE_BYTES, read_text_capped};
 pub mod bench_policies;
 pub mod dataset;
 pub mod demos;
+pub mod pushes;
 pub mod realism;
 pub mod render;
 pub mod report;

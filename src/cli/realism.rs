@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use sandservo::controller::metrics::{AUTOCORRELATION_LAGS_PX, LookStatistics};
 use sandservo::realism::{self, LookContract};
-use sandservo::scenes::{Scene, real_data};
+use sandservo::scenes::real_data;
 use std::path::PathBuf;
 
 const AFTER_HELP: &str = "\
@@ -107,7 +107,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut renders = Vec::new();
     let mut scene_json = serde_json::Map::new();
     for name in &args.scenes {
-        let scene = Scene::load(name).with_context(|| format!("scene {name}"))?;
+        let scene = sandservo::beds::load(name).with_context(|| format!("scene {name}"))?;
         eprintln!(
             "realism: rendering {} (seeds {seed}, {other_seed}) ...",
             scene.name
@@ -158,7 +158,7 @@ pub fn run(args: &Args) -> Result<()> {
     if args.replay_path {
         let mut paths = serde_json::Map::new();
         for name in &args.scenes {
-            let scene = Scene::load(name).with_context(|| format!("scene `{name}`"))?;
+            let scene = sandservo::beds::load(name).with_context(|| format!("scene `{name}`"))?;
             eprintln!("realism: replaying {} action by action ...", scene.name);
             let steps = realism::replay_path(&scene, seed)?;
             println!();

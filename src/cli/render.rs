@@ -1,7 +1,7 @@
 //! `sandservo render SCENE --out FILE.png`: look at a scene before running it.
 
 use anyhow::{Context, Result, bail};
-use sandservo::scenes::{Scene, Target};
+use sandservo::scenes::Target;
 use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{CameraEffects, DepthImage, RenderConfig, Renderer};
 use sandservo::sim::scenario::apply_scripted_target;
@@ -56,7 +56,8 @@ pub fn run(args: &Args) -> Result<()> {
             args.out.display()
         );
     }
-    let mut scene = Scene::load(&args.scene).with_context(|| format!("scene {}", args.scene))?;
+    let mut scene =
+        sandservo::beds::load(&args.scene).with_context(|| format!("scene {}", args.scene))?;
     if let Some(seed) = args.seed {
         scene.seed = seed;
     }

@@ -10,7 +10,7 @@ use sandservo::controller::shaping::{
     ExistingOutput, OutputFolder, RunOptions, RunSummary, StopRule, prepare_output_folder,
 };
 use sandservo::experiment::{Experiment, Outcome, folder_name};
-use sandservo::scenes::{PushStrategy, Scene, Selection, TerminationRule};
+use sandservo::scenes::{PushStrategy, Selection, TerminationRule};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -162,7 +162,8 @@ pub fn run(args: &Args) -> Result<()> {
     if args.desired.is_some() && arm.is_none() {
         bail!("--desired is for --arm runs: in the simulator the scene makes I*");
     }
-    let mut scene = Scene::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
+    let mut scene =
+        sandservo::beds::load(&args.scene).with_context(|| format!("scene `{}`", args.scene))?;
     if let Some(seed) = args.seed {
         scene.seed = seed;
     }

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use sandservo::policy_bench::format_table;
-use sandservo::scenes::Scene;
 use sandservo::suite;
 
 const AFTER_HELP: &str = "\
@@ -92,7 +91,7 @@ pub fn run(args: &Args) -> Result<()> {
         } else {
             names
                 .iter()
-                .map(|n| Scene::load(n).with_context(|| format!("{flag}: scene `{n}`")))
+                .map(|n| sandservo::beds::load(n).with_context(|| format!("{flag}: scene `{n}`")))
                 .collect::<Result<_>>()?
         };
     }

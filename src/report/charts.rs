@@ -18,7 +18,7 @@ pub(crate) fn plot_err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> an
 }
 
 /// `[lo, hi]` padded by 5 % (and widened when flat), for an axis over `values`.
-pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {

@@ -224,9 +224,9 @@ impl Plan {
         for name in &file.scenes {
             let as_path = resolve(Path::new(name));
             let scene = if as_path.exists() {
-                Scene::load(&as_path.to_string_lossy())
+                crate::beds::load(&as_path.to_string_lossy())
             } else {
-                Scene::load(name)
+                crate::beds::load(name)
             }
             .with_context(|| format!("scene `{name}`"))?;
             scenes.push(scene);

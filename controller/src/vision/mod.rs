@@ -20,6 +20,7 @@ pub use matching::{
     NearContour, assignment, joint_height_px, match_contours, matched_distance_px,
     mean_pair_distance_px, near_contour, pair_contours,
 };
+pub use outline::sand_outline;
 pub use pipeline::{Frame, PushFeatures, Vision};
 pub use roi::{Roi, choose_clipped_roi, clipped_rois};
 pub use segment::{mask_fraction, sand_mask, tool_mask};
@@ -29,6 +30,7 @@ pub use workspace::Workspace;
 
 pub mod contour;
 mod matching;
+pub mod outline;
 mod pipeline;
 mod roi;
 mod segment;

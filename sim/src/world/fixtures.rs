@@ -23,7 +23,7 @@ pub fn small_bed(tool_start_m: [f64; 3], base_yaw_rad: f64) -> Result<SandWorld,
         height_m: 0.015,
         surface: None,
     };
-    let centers = init::grain_centers(&initial, material.grain_radius_m, BOX_M, SEED);
+    let centers = init::grain_centers(&initial, None, material.grain_radius_m, BOX_M, SEED)?;
     let mut w = SandWorld::builder(
         material,
         SandboxView {

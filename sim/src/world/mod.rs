@@ -102,12 +102,15 @@ impl SandWorld {
             material.grain_radius_m,
             scene.sandbox.inner_size_m,
         )?;
+        let camera = crate::camera::Camera::from_spec(&scene.camera)
+            .map_err(|e| invalid("camera", e.to_string()))?;
         let centers = init::grain_centers(
             &scene.initial,
+            Some(&camera),
             material.grain_radius_m,
             scene.sandbox.inner_size_m,
             scene.seed,
-        );
+        )?;
         let tool_start = home_position_m(scene)?;
         SandWorld::builder(material, sandbox_view(scene)?, &centers)
             .config(config)
