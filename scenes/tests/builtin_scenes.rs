@@ -125,3 +125,89 @@ fn the_initial_surface_is_the_kinds_unless_the_scene_names_one() {
     assert!(msg.contains("wet.toml"), "{msg}");
     assert!(msg.contains("unknown variant `wet`"), "{msg}");
 }
+
+const FLAT_BED: &str = "kind = \"flat_bed\"\nregion = { x_m = [-0.12, -0.02], y_m = [-0.07, 0.07] }\nheight_m = 0.016";
+
+#[test]
+fn contour_and_image_beds_parse_from_toml() {
+    use sandservo_scenes::InitialSand;
+    let text = push_small_with(
+        FLAT_BED,
+        "kind = \"contour\"\nregion = { x_m = [-0.12, 0.0], y_m = [-0.07, 0.07] }\n\
+         height_m = 0.016\ncontour_px = [[300.0, 100.0], [310.0, 240.0], [300.0, 380.0]]\n\
+         sand_px = [200.0, 240.0]",
+    );
+    let scene = Scene::from_toml_str(&text, Path::new("contour.toml")).expect("valid");
+    let InitialSand::Contour {
+        contour_px,
+        sand_px,
+        ..
+    } = &scene.initial
+    else {
+        panic!("a contour bed: {:?}", scene.initial);
+    };
+    assert_eq!(contour_px.len(), 3);
+    assert_eq!(*sand_px, [200.0, 240.0]);
+    assert_eq!(scene.initial.top_height_m(), 0.016);
+
+    // An image bed's path is relative to the scene file.
+    let text = push_small_with(
+        FLAT_BED,
+        "kind = \"image\"\nregion = { x_m = [-0.12, 0.0], y_m = [-0.07, 0.07] }\n\
+         height_m = 0.016\npath = \"photos/ref.png\"",
+    );
+    let scene = Scene::from_toml_str(&text, Path::new("exp/from_photo.toml")).expect("valid");
+    let InitialSand::Image { path, .. } = &scene.initial else {
+        panic!("an image bed: {:?}", scene.initial);
+    };
+    assert_eq!(path, Path::new("exp/photos/ref.png"));
+}
+
+#[test]
+fn bad_contour_beds_are_refused_naming_the_field() {
+    let contour = |pts: &str, sand: &str| {
+        push_small_with(
+            FLAT_BED,
+            &format!(
+                "kind = \"contour\"\nregion = {{ x_m = [-0.12, 0.0], y_m = [-0.07, 0.07] }}\n\
+                 height_m = 0.016\ncontour_px = {pts}\nsand_px = {sand}"
+            ),
+        )
+    };
+    for (what, text, field) in [
+        (
+            "one point",
+            contour("[[300.0, 100.0]]", "[200.0, 240.0]"),
+            "initial.contour_px",
+        ),
+        (
+            "outside the image",
+            contour("[[300.0, 100.0], [900.0, 240.0]]", "[200.0, 240.0]"),
+            "initial.contour_px",
+        ),
+        (
+            "all one point",
+            contour("[[300.0, 100.0], [300.0, 100.0]]", "[200.0, 240.0]"),
+            "initial.contour_px",
+        ),
+        (
+            "sand pixel outside",
+            contour("[[300.0, 100.0], [310.0, 240.0]]", "[-5.0, 240.0]"),
+            "initial.sand_px",
+        ),
+    ] {
+        let msg = Scene::from_toml_str(&text, Path::new("bad.toml"))
+            .expect_err(what)
+            .to_string();
+        assert!(msg.contains(field), "{what}: {msg}");
+    }
+    let text = push_small_with(
+        FLAT_BED,
+        "kind = \"outline\"\nregion = { x_m = [-0.12, 0.0], y_m = [-0.07, 0.07] }\n\
+         height_m = 0.016\npolygons_px = [[[1.0, 1.0], [2.0, 2.0]]]",
+    );
+    let msg = Scene::from_toml_str(&text, Path::new("bad.toml"))
+        .expect_err("a two-point polygon")
+        .to_string();
+    assert!(msg.contains("initial.polygons_px[0]"), "{msg}");
+}
