@@ -9,11 +9,12 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use sandservo::controller::vision::{Params, Vision, Workspace};
+use sandservo::controller::Params;
+use sandservo::controller::vision::{Vision, Workspace};
 use sandservo::pushes::metric::{self, Summary};
 use sandservo::pushes::replay::scene_for;
 use sandservo::pushes::{PushCase, ReplaySettings, Replayer, cases, read_cases};
-use sandservo::scenes::{InitialSand, Scene, real_data};
+use sandservo::scenes::{InitialSand, real_data};
 use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{CameraEffects, ENV_REQUIRE_ADAPTER, RenderConfig, Renderer};
 use sandservo::sim::{SandMaterial, SandWorld, SimConfig};
@@ -83,13 +84,13 @@ fn baselines_reproduce_the_file_figures() {
         assert!((got - want).abs() < 0.05, "{what}: {got:.3} px, want {want}");
     };
     let id = summary_of(&cases, metric::identity);
-    close(id.mean_px, 27.1, "identity mean");
-    close(id.median_px, 25.5, "identity median");
-    close(id.p90_px, 37.6, "identity p90");
+    close(id.mean, 27.1, "identity mean");
+    close(id.median, 25.5, "identity median");
+    close(id.p90, 37.6, "identity p90");
     let fp = summary_of(&cases, metric::footprint);
-    close(fp.mean_px, 13.6, "footprint mean");
-    close(fp.median_px, 11.1, "footprint median");
-    close(fp.p90_px, 29.1, "footprint p90");
+    close(fp.mean, 13.6, "footprint mean");
+    close(fp.median, 11.1, "footprint median");
+    close(fp.p90, 29.1, "footprint p90");
 }
 
 /// The metric itself: zero for the real after-contour scored against itself; the simulated

@@ -236,10 +236,46 @@ pub fn replay_cases(
         r?;
     }
     outcome.replayed = replayed.into_inner();
+    in_case_order(&replays_path, cases)?;
     outcome.failed = failed
         .into_inner()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     Ok(outcome)
+}
+
+/// Rewrites `path` (one JSON line per case, appended as workers finished) in the cases'
+/// order, lines of ids not among `cases` last in their order: a reader sees the file it gave.
+/// Written beside and renamed over, so that an interruption leaves the old file whole.
+fn in_case_order(path: &Path, cases: &[PushCase]) -> Result<()> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let rank: std::collections::HashMap<&str, usize> = cases
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.id.as_str(), i))
+        .collect();
+    let mut lines: Vec<(usize, &str)> = text
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let id = serde_json::from_str::<ReplayLine>(l).map(|r| r.id).ok();
+            let at = id
+                .and_then(|id| rank.get(id.as_str()).copied())
+                .unwrap_or(usize::MAX);
+            (at, l)
+        })
+        .collect();
+    // Stable: lines of unknown ids keep their order.
+    lines.sort_by_key(|l| l.0);
+    let tmp = path.with_extension("jsonl.tmp");
+    let mut out = String::with_capacity(text.len());
+    for (_, l) in &lines {
+        out.push_str(l);
+        out.push('\n');
+    }
+    std::fs::write(&tmp, out).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming over {}", path.display()))?;
+    Ok(())
 }
 
 /// A case id as a file name: the id itself where it is letters, digits, `-`, `_` and `.`
