@@ -72,6 +72,15 @@ pub struct SettingsArgs {
     /// Tool speed, m/s.
     #[arg(long)]
     pub speed_m_per_s: Option<f64>,
+    /// How far the bed reaches beyond the contours and the path, px.
+    #[arg(long)]
+    pub bed_margin_px: Option<f64>,
+    /// The fresh bed's damped consolidation, simulated seconds.
+    #[arg(long)]
+    pub consolidation_s: Option<f64>,
+    /// Then its undamped settling, simulated seconds.
+    #[arg(long)]
+    pub settle_s: Option<f64>,
     /// Seed of the packing and the camera noise.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -101,6 +110,9 @@ impl SettingsArgs {
         set(&mut s.push_height_m, self.push_height_m);
         set(&mut s.face_offset_px, self.face_offset_px);
         set(&mut s.speed_m_per_s, self.speed_m_per_s);
+        set(&mut s.bed_margin_px, self.bed_margin_px);
+        set(&mut s.consolidation_s, self.consolidation_s);
+        set(&mut s.settle_s, self.settle_s);
         if let Some(p) = self.path {
             s.path = p;
         }
@@ -148,8 +160,8 @@ pub enum Command {
         /// Output folder (one subfolder per grid point, each resumable).
         #[arg(long)]
         out: PathBuf,
-        /// A grid axis, `name=v1,v2,...` (friction, bond_number, cohesion_gap_ratio,
-        /// bed_height_m, push_height_m, face_offset_px, speed_m_per_s); repeatable.
+        /// A grid axis, `name=v1,v2,...`, repeatable; any replay setting that is a number
+        /// (the error names them), and `seed` (other packings: the spread, never chosen).
         #[arg(long, required = true)]
         grid: Vec<String>,
         /// Parallel workers (default: every core).

@@ -14,7 +14,7 @@ use super::report::Scores;
 use super::stats::{Fold, Paired, Summary, leave_one_user_out, paired, summary};
 
 /// The settings a grid axis can move.
-pub const AXES: [&str; 7] = [
+pub const AXES: [&str; 11] = [
     "friction",
     "bond_number",
     "cohesion_gap_ratio",
@@ -22,6 +22,10 @@ pub const AXES: [&str; 7] = [
     "push_height_m",
     "face_offset_px",
     "speed_m_per_s",
+    "bed_margin_px",
+    "consolidation_s",
+    "settle_s",
+    "seed",
 ];
 
 /// One axis: a setting and its values.
@@ -66,6 +70,14 @@ impl GridAxis {
 
 /// Sets one axis's setting.
 fn set(settings: &mut ReplaySettings, name: &str, v: f64) -> Result<()> {
+    if name == "seed" {
+        // Other packings and camera noise: the spread a calibration's differences must exceed.
+        if !(v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= 2f64.powi(53)) {
+            bail!("seed = {v}: must be a whole number >= 0");
+        }
+        settings.seed = v as u64;
+        return Ok(());
+    }
     let slot = match name {
         "friction" => &mut settings.material.friction,
         "bond_number" => &mut settings.material.bond_number,
@@ -74,6 +86,9 @@ fn set(settings: &mut ReplaySettings, name: &str, v: f64) -> Result<()> {
         "push_height_m" => &mut settings.push_height_m,
         "face_offset_px" => &mut settings.face_offset_px,
         "speed_m_per_s" => &mut settings.speed_m_per_s,
+        "bed_margin_px" => &mut settings.bed_margin_px,
+        "consolidation_s" => &mut settings.consolidation_s,
+        "settle_s" => &mut settings.settle_s,
         _ => bail!("unknown setting `{name}`"),
     };
     *slot = v;
@@ -90,6 +105,10 @@ fn get(settings: &ReplaySettings, name: &str) -> Result<f64> {
         "push_height_m" => settings.push_height_m,
         "face_offset_px" => settings.face_offset_px,
         "speed_m_per_s" => settings.speed_m_per_s,
+        "bed_margin_px" => settings.bed_margin_px,
+        "consolidation_s" => settings.consolidation_s,
+        "settle_s" => settings.settle_s,
+        "seed" => settings.seed as f64,
         _ => bail!("unknown setting `{name}`"),
     })
 }
@@ -149,6 +168,22 @@ pub struct Calibration {
     pub held_out_vs_footprint: Option<Paired>,
     /// The point with the lowest mean error over all users (what would be adopted).
     pub chosen_on_all: Option<String>,
+    /// The base settings' mean error over the seeds measured (the base point and any `seed`
+    /// axis): a difference between points smaller than this spread is noise.
+    pub seed_spread: Option<SeedSpread>,
+}
+
+/// The mean error of the base settings over several seeds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SeedSpread {
+    /// Seeds measured.
+    pub seeds: usize,
+    /// The mean of their mean errors, px.
+    pub mean_px: f64,
+    /// The lowest, px.
+    pub min_px: f64,
+    /// The highest, px.
+    pub max_px: f64,
 }
 
 /// Reads the grid by leave-one-user-out cross-validation and writes `calibration.json` and
@@ -166,11 +201,24 @@ pub fn write_calibration(
                 .ok_or_else(|| anyhow!("case {}: no `user`: cross-validation needs it", c.id))
         })
         .collect::<Result<_>>()?;
-    let errors: Vec<Vec<Option<f64>>> = results
+    // Seed points measure the packing's and the noise's spread; they are not a setting to
+    // choose (choosing the luckiest seed would fit the noise).
+    let is_seed = |p: &GridPoint| p.axis.as_ref().is_some_and(|a| a.0 == "seed");
+    let choosable: Vec<usize> = (0..points.len()).filter(|&g| !is_seed(&points[g])).collect();
+    let errors: Vec<Vec<Option<f64>>> = choosable
         .iter()
-        .map(|s| s.cases.iter().map(|c| c.replay_px).collect())
+        .map(|&g| results[g].cases.iter().map(|c| c.replay_px).collect())
         .collect();
-    let (folds, held) = leave_one_user_out(&errors, &users);
+    let (mut folds, held) = leave_one_user_out(&errors, &users);
+    for f in &mut folds {
+        f.chosen = choosable[f.chosen];
+    }
+    let seed_means: Vec<f64> = points
+        .iter()
+        .zip(results)
+        .filter(|(p, _)| p.axis.is_none() || is_seed(p))
+        .filter_map(|(_, s)| s.replay.map(|r| r.mean))
+        .collect();
     let held_values: Vec<f64> = held.iter().flatten().copied().collect();
     let footprint: Vec<f64> = results
         .first()
@@ -183,6 +231,7 @@ pub fn write_calibration(
     let chosen_on_all = results
         .iter()
         .zip(points)
+        .filter(|(_, p)| !is_seed(p))
         .filter_map(|(s, p)| s.replay.map(|r| (r.mean, p.label.clone())))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, l)| l);
@@ -199,6 +248,12 @@ pub fn write_calibration(
         held_out: summary(&held_values),
         held_out_vs_footprint: paired(&held_values, &footprint),
         chosen_on_all,
+        seed_spread: summary(&seed_means).map(|m| SeedSpread {
+            seeds: seed_means.len(),
+            mean_px: m.mean,
+            min_px: seed_means.iter().copied().fold(f64::INFINITY, f64::min),
+            max_px: seed_means.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }),
     };
     let path = dir.join("calibration.json");
     std::fs::write(&path, serde_json::to_string_pretty(&out)?)

@@ -57,8 +57,18 @@ pub struct ReplaySettings {
     /// The tool's speed along the path, m/s (the robot's saturated speed).
     pub speed_m_per_s: f64,
     /// How far the bed reaches beyond the case's contours and path, px (the bed is local: only
-    /// the sand the push can move is simulated).
+    /// the sand the push can move is simulated). 90 px: on `cases.jsonl` a narrower bed's
+    /// edge lands measurably further from the real one (the sand the push compresses has too
+    /// little behind it), a wider one's within the seeds' spread (README, Real pushes).
     pub bed_margin_px: f64,
+    /// The fresh bed's damped consolidation, simulated seconds. 0.5 s, a third of the
+    /// simulator's [`SimConfig::consolidation_s`]: a replay's bed is local (about 1,500
+    /// grains), and on `cases.jsonl` the error with the longer times is within the seeds'
+    /// spread while the bed is the replay's largest cost (README, Real pushes).
+    pub consolidation_s: f64,
+    /// Then its undamped settling, simulated seconds. 0.25 s, a quarter of the simulator's
+    /// [`SimConfig::settle_time_s`], on the same measurement.
+    pub settle_s: f64,
     /// Seed of the bed's packing and the camera's noise.
     pub seed: u64,
 }
@@ -72,7 +82,9 @@ impl Default for ReplaySettings {
             face_offset_px: 0.0,
             path: PathMode::Straight,
             speed_m_per_s: 0.05,
-            bed_margin_px: 70.0,
+            bed_margin_px: 90.0,
+            consolidation_s: 0.5,
+            settle_s: 0.25,
             seed: 1,
         }
     }
@@ -91,6 +103,10 @@ pub struct Replay {
     pub grains: usize,
     /// Wall-clock time of the case, seconds.
     pub seconds: f64,
+    /// Of which building and settling the bed, s.
+    pub bed_s: f64,
+    /// Of which the push, s (the rest: the camera and the vision).
+    pub push_s: f64,
 }
 
 /// The box the simulated edge is reported in: the case's before- and after-contours' box
@@ -108,6 +124,16 @@ pub fn report_box_px(case: &PushCase) -> [f64; 4] {
         }
     }
     grown_box(&pts, 20.0)
+}
+
+/// The bed's box in pixels `[u0, v0, u1, v1]`: the before-contour's and the tool path's box
+/// grown by the margin. Never the after-contour: what is scored does not shape the bed.
+pub fn bed_box_px(case: &PushCase, settings: &ReplaySettings) -> [f64; 4] {
+    let mut pts = case.before_px.clone();
+    pts.extend_from_slice(&case.tool_path_px);
+    pts.push(case.start_px);
+    pts.push(case.end_px);
+    grown_box(&pts, settings.bed_margin_px)
 }
 
 fn grown_box(pts: &[[f64; 2]], by: f64) -> [f64; 4] {
@@ -161,12 +187,7 @@ pub fn scene_for(case: &PushCase, settings: &ReplaySettings) -> Result<Scene> {
         (cu + 60.0 * d[0]).clamp(0.0, f64::from(IMAGE_SIZE_PX[0] - 1)),
         (cv + 60.0 * d[1]).clamp(0.0, f64::from(IMAGE_SIZE_PX[1] - 1)),
     ];
-    // The bed: the contours' and the path's box grown by the margin, on the floor.
-    let mut pts = case.before_px.clone();
-    pts.extend_from_slice(case.after_px.as_deref().unwrap_or(&[]));
-    pts.push(case.start_px);
-    pts.push(case.end_px);
-    let b = grown_box(&pts, settings.bed_margin_px);
+    let b = bed_box_px(case, settings);
     let corners = [[b[0], b[1]], [b[2], b[3]]].map(|[u, v]| {
         camera
             .unproject_to_plane(u, v, 0.0)
@@ -269,8 +290,9 @@ impl Replayer {
         let t0 = std::time::Instant::now();
         let scene = scene_for(case, settings)?;
         let camera = Camera::from_spec(&scene.camera)?;
-        let mut world = SandWorld::with_config(&scene, SimConfig::default())
+        let mut world = SandWorld::with_config(&scene, settings.sim_config())
             .with_context(|| format!("case {}: building and settling the bed", case.id))?;
+        let bed_s = t0.elapsed().as_secs_f64();
         let grains = world.grain_count();
         let shape = world.tool_shape().clone();
         let path = tool_path_m(case, settings, &camera, &shape)?;
@@ -287,6 +309,11 @@ impl Replayer {
                 .with_context(|| format!("case {}: pushing", case.id))?;
         }
         world.stop_tool();
+        let push_s = t0.elapsed().as_secs_f64() - bed_s;
+        // Each case's camera noise from frame 0 and its sand drawn whole, so that a case's
+        // image does not depend on which worker replayed it, or after which case.
+        self.renderer.set_frame_index(0);
+        self.renderer.invalidate_sand();
         let image = self
             .renderer
             .render_colour(&world.view())
@@ -298,6 +325,8 @@ impl Replayer {
             image,
             grains,
             seconds: t0.elapsed().as_secs_f64(),
+            bed_s,
+            push_s,
         })
     }
 
@@ -351,6 +380,20 @@ impl ReplaySettings {
         check("face_offset_px", self.face_offset_px, -100.0, 100.0)?;
         check("speed_m_per_s", self.speed_m_per_s, 0.005, 0.5)?;
         check("bed_margin_px", self.bed_margin_px, 20.0, 400.0)?;
+        check("consolidation_s", self.consolidation_s, 0.0, 5.0)?;
+        check("settle_s", self.settle_s, 0.0, 5.0)?;
+        self.sim_config()
+            .validate()
+            .context("replay settings: the simulator")?;
         Ok(())
+    }
+
+    /// The simulator's configuration: its defaults with this bed's settling times.
+    pub fn sim_config(&self) -> SimConfig {
+        SimConfig {
+            consolidation_s: self.consolidation_s,
+            settle_time_s: self.settle_s,
+            ..SimConfig::default()
+        }
     }
 }

@@ -21,6 +21,9 @@ pub const SCORES: &str = "scores.json";
 pub const REPORT_HTML: &str = "report.html";
 /// The error histogram.
 pub const HISTOGRAM: &str = "histogram.png";
+/// Three overlays side by side: the cases at the 10th, 50th and 90th percentile of the
+/// replay's error.
+pub const OVERVIEW: &str = "overview.png";
 
 /// One case's errors, px (`None`: nothing to score on that side).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -138,8 +141,72 @@ pub fn write_report(cases: &[PushCase], dir: &Path) -> Result<Scores> {
         overlay(c, &r.after_px, &image, &out)?;
     }
     histogram(&scores, &dir.join(HISTOGRAM))?;
+    overview(&scores, dir)?;
     page(&scores, dir)?;
     Ok(scores)
+}
+
+/// Writes [`OVERVIEW`]: the overlays of the cases at the 10th, 50th and 90th percentile of
+/// the replay's error, at one height, each captioned with its error and the baselines'. No
+/// file when no case is scored.
+fn overview(scores: &Scores, dir: &Path) -> Result<()> {
+    let mut scored: Vec<&CaseScore> = scores.cases.iter().filter(|c| c.replay_px.is_some()).collect();
+    if scored.is_empty() {
+        return Ok(());
+    }
+    scored.sort_by(|a, b| a.replay_px.unwrap_or(0.0).total_cmp(&b.replay_px.unwrap_or(0.0)));
+    let at = |q: f64| scored[((scored.len() - 1) as f64 * q).round() as usize];
+    let picks = [("p10", at(0.1)), ("median", at(0.5)), ("p90", at(0.9))];
+    const HEIGHT_PX: u32 = 320;
+    const CAPTION_PX: u32 = 44;
+    const GAP_PX: u32 = 8;
+    let mut tiles = Vec::new();
+    for (_, c) in &picks {
+        let path = dir.join(IMAGES).join(format!("{}.overlay.png", file_stem(&c.id)));
+        let img = image::open(&path)
+            .with_context(|| format!("reading {}", path.display()))?
+            .to_rgb8();
+        let w = (f64::from(img.width()) * f64::from(HEIGHT_PX) / f64::from(img.height())).round() as u32;
+        tiles.push(imageops::resize(&img, w.max(1), HEIGHT_PX, FilterType::Triangle));
+    }
+    let width: u32 = tiles.iter().map(RgbImage::width).sum::<u32>() + GAP_PX * (tiles.len() as u32 - 1);
+    let mut canvas = RgbImage::from_pixel(width, HEIGHT_PX + CAPTION_PX, image::Rgb([255, 255, 255]));
+    let mut x = 0;
+    let mut origins = Vec::new();
+    for t in &tiles {
+        imageops::replace(&mut canvas, t, i64::from(x), i64::from(CAPTION_PX));
+        origins.push(x);
+        x += t.width() + GAP_PX;
+    }
+    let out = dir.join(OVERVIEW);
+    {
+        let what = out.display().to_string();
+        let err = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {what}: {e}");
+        let root = BitMapBackend::with_buffer(&mut canvas, (width, HEIGHT_PX + CAPTION_PX))
+            .into_drawing_area();
+        let style = ("sans-serif", 15).into_font().color(&BLACK);
+        for ((label, c), x0) in picks.iter().zip(&origins) {
+            let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
+            let x0 = i32::try_from(*x0).unwrap_or(i32::MAX);
+            root.draw(&Text::new(
+                format!("{label}: simulated {} px", f(c.replay_px)),
+                (x0 + 4, 4),
+                style.clone(),
+            ))
+            .map_err(err)?;
+            root.draw(&Text::new(
+                format!("identity {} px, footprint {} px", f(c.identity_px), f(c.footprint_px)),
+                (x0 + 4, 22),
+                style.clone(),
+            ))
+            .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    canvas
+        .save(&out)
+        .with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
 }
 
 /// Real before (cyan), real after (green), simulated after (red) and the tool's path (yellow,

@@ -13,7 +13,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use super::cases::PushCase;
-use super::replay::{ReplaySettings, Replayer};
+use super::replay::{ReplaySettings, Replayer, bed_box_px};
 
 /// The simulated edges, one line per case: `{"id": ..., "after_px": [[u, v], ...]}`.
 pub const REPLAYS: &str = "replays.jsonl";
@@ -43,6 +43,12 @@ pub struct TimingLine {
     pub grains: usize,
     /// Wall-clock seconds on one worker.
     pub seconds: f64,
+    /// Of which building and settling the bed, s.
+    #[serde(default)]
+    pub bed_s: f64,
+    /// Of which the push, s (the rest: the camera and the vision).
+    #[serde(default)]
+    pub push_s: f64,
 }
 
 /// What a call of [`replay_cases`] did.
@@ -159,7 +165,14 @@ pub fn replay_cases(
         .into_iter()
         .map(|l| l.id)
         .collect();
-    let todo: Vec<&PushCase> = cases.iter().filter(|c| !done.contains(&c.id)).collect();
+    let mut todo: Vec<&PushCase> = cases.iter().filter(|c| !done.contains(&c.id)).collect();
+    // The largest beds first (a bed's cost grows with its area), so that no worker is left
+    // with a long case while the others idle at the end.
+    let area = |c: &PushCase| {
+        let b = bed_box_px(c, settings);
+        (b[2] - b[0]) * (b[3] - b[1])
+    };
+    todo.sort_by(|a, b| area(b).total_cmp(&area(a)));
     let mut outcome = RunOutcome {
         resumed: cases.len() - todo.len(),
         ..RunOutcome::default()
@@ -202,6 +215,8 @@ pub fn replay_cases(
                         id: r.id.clone(),
                         grains: r.grains,
                         seconds: r.seconds,
+                        bed_s: r.bed_s,
+                        push_s: r.push_s,
                     })?;
                     let mut w = writer
                         .lock()
