@@ -25,7 +25,10 @@ fn cases_or_skip(test: &str) -> Option<Vec<PushCase>> {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sandservo-real-pushes-{name}-{}", std::process::id()));
+    let d = std::env::temp_dir().join(format!(
+        "sandservo-real-pushes-{name}-{}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("scratch dir");
     d
@@ -81,7 +84,10 @@ fn baselines_reproduce_the_file_figures() {
     };
     assert_eq!(cases.len(), 58);
     let close = |got: f64, want: f64, what: &str| {
-        assert!((got - want).abs() < 0.05, "{what}: {got:.3} px, want {want}");
+        assert!(
+            (got - want).abs() < 0.05,
+            "{what}: {got:.3} px, want {want}"
+        );
     };
     let id = summary_of(&cases, metric::identity);
     close(id.mean, 27.1, "identity mean");
@@ -98,7 +104,8 @@ fn baselines_reproduce_the_file_figures() {
 /// is not.
 #[test]
 fn metric_is_zero_on_the_truth_and_clips_only_the_simulated_edge() {
-    let Some(cases) = cases_or_skip("metric_is_zero_on_the_truth_and_clips_only_the_simulated_edge")
+    let Some(cases) =
+        cases_or_skip("metric_is_zero_on_the_truth_and_clips_only_the_simulated_edge")
     else {
         return;
     };
@@ -111,7 +118,10 @@ fn metric_is_zero_on_the_truth_and_clips_only_the_simulated_edge() {
     stray.push([5.0, 5.0]);
     stray.push([5.0, 40.0]);
     let s = metric::score(case, &stray).expect("kept");
-    assert!(s.error_px < 1e-9, "stray edge outside the box counted: {s:?}");
+    assert!(
+        s.error_px < 1e-9,
+        "stray edge outside the box counted: {s:?}"
+    );
     // An edge shifted 5 px across: about 5 px.
     let d = case.direction();
     let shifted: Vec<[f64; 2]> = after
@@ -147,7 +157,10 @@ fn two_replays_beat_identity() {
     let mut by_length: Vec<&PushCase> = cases.iter().collect();
     by_length.sort_by(|a, b| a.length_px().total_cmp(&b.length_px()));
     let settings = ReplaySettings::default();
-    for case in [by_length[by_length.len() / 4], by_length[3 * by_length.len() / 4]] {
+    for case in [
+        by_length[by_length.len() / 4],
+        by_length[3 * by_length.len() / 4],
+    ] {
         let replay = replayer.replay(case, &settings).expect("replays");
         assert!(
             replay.after_px.len() >= 10,
@@ -157,14 +170,27 @@ fn two_replays_beat_identity() {
         );
         for w in replay.after_px.windows(2) {
             let step = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
-            assert!(step <= 5.0 || step > 8.0, "case {}: a {step:.1} px step inside a run", case.id);
+            assert!(
+                step <= 5.0 || step > 8.0,
+                "case {}: a {step:.1} px step inside a run",
+                case.id
+            );
         }
-        let sim = metric::score(case, &replay.after_px).expect("kept").error_px;
+        let sim = metric::score(case, &replay.after_px)
+            .expect("kept")
+            .error_px;
         let identity = metric::score_baseline(case, &metric::identity(case))
             .expect("kept")
             .error_px;
-        eprintln!("case {}: replay {sim:.1} px, identity {identity:.1} px", case.id);
-        assert!(sim < identity, "case {}: replay {sim:.1} px >= identity {identity:.1} px", case.id);
+        eprintln!(
+            "case {}: replay {sim:.1} px, identity {identity:.1} px",
+            case.id
+        );
+        assert!(
+            sim < identity,
+            "case {}: replay {sim:.1} px >= identity {identity:.1} px",
+            case.id
+        );
     }
 }
 
@@ -185,12 +211,16 @@ fn contour_bed_follows_its_contour() {
     };
     let camera = Camera::from_spec(&scene.camera).expect("camera");
     let world = SandWorld::unsettled(&scene, SimConfig::default()).expect("builds");
-    let r_m = SandMaterial::from_spec(&scene.material).expect("material").grain_radius_m;
+    let r_m = SandMaterial::from_spec(&scene.material)
+        .expect("material")
+        .grain_radius_m;
     let footprint = sandservo::sim::init::footprint(&scene.initial, &camera)
         .expect("footprint")
         .expect("a contour bed has one");
     // A grain's diameter in pixels on the bed's top plane.
-    let c = camera.unproject_to_plane(320.0, 240.0, *height_m).expect("centre");
+    let c = camera
+        .unproject_to_plane(320.0, 240.0, *height_m)
+        .expect("centre");
     let px_per_m = {
         let a = camera.project([c[0], c[1], *height_m]).expect("a");
         let b = camera.project([c[0] + 0.01, c[1], *height_m]).expect("b");
@@ -225,11 +255,17 @@ fn contour_bed_follows_its_contour() {
         top_px.push(p);
     }
     let region_px = |p: [f64; 2]| {
-        camera
-            .unproject_to_plane(p[0], p[1], 0.0)
-            .is_some_and(|w| w[0] > region.x_m[0] && w[0] < region.x_m[1] && w[1] > region.y_m[0] && w[1] < region.y_m[1])
+        camera.unproject_to_plane(p[0], p[1], 0.0).is_some_and(|w| {
+            w[0] > region.x_m[0]
+                && w[0] < region.x_m[1]
+                && w[1] > region.y_m[0]
+                && w[1] < region.y_m[1]
+        })
     };
-    for p in metric::resample(&case.before_px).into_iter().filter(|p| region_px(*p)) {
+    for p in metric::resample(&case.before_px)
+        .into_iter()
+        .filter(|p| region_px(*p))
+    {
         let nearest = top_px
             .iter()
             .map(|g| (g[0] - p[0]).hypot(g[1] - p[1]))
@@ -296,7 +332,10 @@ fn image_bed_renders_as_the_real_mask() {
     }
     let iou = inter as f64 / union as f64;
     eprintln!("{test}: IoU {iou:.4} over {union} px");
-    assert!(iou >= 0.95, "rendered sand vs ref.png's: IoU {iou:.4} < 0.95");
+    assert!(
+        iou >= 0.95,
+        "rendered sand vs ref.png's: IoU {iou:.4} < 0.95"
+    );
     let _ = std::fs::remove_dir_all(&folder);
 }
 
@@ -304,7 +343,7 @@ fn image_bed_renders_as_the_real_mask() {
 /// box (the TOML a user writes).
 fn builtin_with_image_bed(photo: &Path) -> String {
     let text = sandservo::scenes::builtin()
-        .into_iter()
+        .iter()
         .find(|b| b.name == "push_c")
         .expect("push_c")
         .toml;
@@ -314,8 +353,14 @@ fn builtin_with_image_bed(photo: &Path) -> String {
     initial.insert("path".into(), photo.display().to_string().into());
     initial.insert("height_m".into(), 0.024.into());
     let mut region = toml::Table::new();
-    region.insert("x_m".into(), toml::Value::Array(vec![(-0.23).into(), 0.23.into()]));
-    region.insert("y_m".into(), toml::Value::Array(vec![(-0.18).into(), 0.18.into()]));
+    region.insert(
+        "x_m".into(),
+        toml::Value::Array(vec![(-0.23).into(), 0.23.into()]),
+    );
+    region.insert(
+        "y_m".into(),
+        toml::Value::Array(vec![(-0.18).into(), 0.18.into()]),
+    );
     initial.insert("region".into(), region.into());
     value.insert("initial".into(), initial.into());
     toml::to_string(&value).expect("serialises")
@@ -337,7 +382,11 @@ const GOOD: &str = r#"{"id": "ok", "start_px": [500, 200], "end_px": [400, 205],
 fn bad_case_files_are_refused_with_the_field_named() {
     cases::parse_case(GOOD).expect("the good line parses");
     let bad: [(&str, String, &str); 7] = [
-        ("malformed JSON", "{\"id\": \"x\", ".into(), "malformed JSON"),
+        (
+            "malformed JSON",
+            "{\"id\": \"x\", ".into(),
+            "malformed JSON",
+        ),
         (
             "one point",
             GOOD.replace("[[420, 150], [421, 250]]", "[[420, 150]]"),
@@ -353,7 +402,11 @@ fn bad_case_files_are_refused_with_the_field_named() {
             GOOD.replace("[400, 205]", "[500, 200]"),
             "start_px",
         ),
-        ("missing field", GOOD.replace("\"id\": \"ok\", ", ""), "`id`"),
+        (
+            "missing field",
+            GOOD.replace("\"id\": \"ok\", ", ""),
+            "`id`",
+        ),
         (
             "wrong type",
             GOOD.replace("[500, 200]", "\"here\""),
@@ -378,8 +431,14 @@ fn bad_case_files_are_refused_with_the_field_named() {
         out_dir.to_str().expect("utf-8"),
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "accepted a zero-length push: {stderr}");
-    assert!(stderr.contains("line 2") && stderr.contains("start_px"), "{stderr}");
+    assert!(
+        !out.status.success(),
+        "accepted a zero-length push: {stderr}"
+    );
+    assert!(
+        stderr.contains("line 2") && stderr.contains("start_px"),
+        "{stderr}"
+    );
     assert!(!out_dir.exists(), "the refused run created its folder");
     // Two lines with one id.
     std::fs::write(&file, format!("{GOOD}\n{GOOD}\n")).expect("written");
@@ -417,7 +476,11 @@ fn replay_command_writes_the_documented_files_and_resumes() {
         out_dir.to_str().expect("utf-8"),
     ];
     let out = sandservo_cli(&args);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let replays = std::fs::read_to_string(out_dir.join("replays.jsonl")).expect("replays");
     let rows: Vec<serde_json::Value> = replays
         .lines()
@@ -427,15 +490,30 @@ fn replay_command_writes_the_documented_files_and_resumes() {
     for (row, case) in rows.iter().zip(&cases) {
         assert_eq!(row["id"], case.id.as_str());
         let pts = row["after_px"].as_array().expect("after_px");
-        assert!(pts.len() >= 10 && pts.iter().all(|p| p.as_array().is_some_and(|a| a.len() == 2)));
-        assert_eq!(row.as_object().expect("object").len(), 2, "exactly id and after_px: {row}");
+        assert!(
+            pts.len() >= 10
+                && pts
+                    .iter()
+                    .all(|p| p.as_array().is_some_and(|a| a.len() == 2))
+        );
+        assert_eq!(
+            row.as_object().expect("object").len(),
+            2,
+            "exactly id and after_px: {row}"
+        );
     }
-    for f in ["scores.json", "report.html", "histogram.png", "settings.json"] {
+    for f in [
+        "scores.json",
+        "report.html",
+        "histogram.png",
+        "settings.json",
+    ] {
         assert!(out_dir.join(f).is_file(), "{f} missing");
     }
-    let scores: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("scores.json")).expect("scores"))
-            .expect("json");
+    let scores: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out_dir.join("scores.json")).expect("scores"),
+    )
+    .expect("json");
     assert!(scores.to_string().contains("identity"), "{scores}");
     // Resume: the same command again replays nothing.
     let out = sandservo_cli(&args);

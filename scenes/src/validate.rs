@@ -199,7 +199,9 @@ impl Checker<'_> {
                 ));
             }
         }
-        if min >= 2 && points.windows(2).all(|w| w[0] == w[1]) {
+        // Points closer than a hundredth of a pixel are one point: no outline through them.
+        let same = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) < 0.01;
+        if min >= 2 && points.windows(2).all(|w| same(w[0], w[1])) {
             return Err(self.fail(field, "all points are the same: no outline"));
         }
         Ok(())

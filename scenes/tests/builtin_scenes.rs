@@ -126,7 +126,8 @@ fn the_initial_surface_is_the_kinds_unless_the_scene_names_one() {
     assert!(msg.contains("unknown variant `wet`"), "{msg}");
 }
 
-const FLAT_BED: &str = "kind = \"flat_bed\"\nregion = { x_m = [-0.12, -0.02], y_m = [-0.07, 0.07] }\nheight_m = 0.016";
+const FLAT_BED: &str =
+    "kind = \"flat_bed\"\nregion = { x_m = [-0.12, -0.02], y_m = [-0.07, 0.07] }\nheight_m = 0.016";
 
 #[test]
 fn contour_and_image_beds_parse_from_toml() {
@@ -147,8 +148,8 @@ fn contour_and_image_beds_parse_from_toml() {
         panic!("a contour bed: {:?}", scene.initial);
     };
     assert_eq!(contour_px.len(), 3);
-    assert_eq!(*sand_px, [200.0, 240.0]);
-    assert_eq!(scene.initial.top_height_m(), 0.016);
+    assert!((sand_px[0] - 200.0).abs() < 1e-12 && (sand_px[1] - 240.0).abs() < 1e-12);
+    assert!((scene.initial.top_height_m() - 0.016).abs() < 1e-12);
 
     // An image bed's path is relative to the scene file.
     let text = push_small_with(

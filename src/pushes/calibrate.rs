@@ -204,7 +204,9 @@ pub fn write_calibration(
     // Seed points measure the packing's and the noise's spread; they are not a setting to
     // choose (choosing the luckiest seed would fit the noise).
     let is_seed = |p: &GridPoint| p.axis.as_ref().is_some_and(|a| a.0 == "seed");
-    let choosable: Vec<usize> = (0..points.len()).filter(|&g| !is_seed(&points[g])).collect();
+    let choosable: Vec<usize> = (0..points.len())
+        .filter(|&g| !is_seed(&points[g]))
+        .collect();
     let errors: Vec<Vec<Option<f64>>> = choosable
         .iter()
         .map(|&g| results[g].cases.iter().map(|c| c.replay_px).collect())

@@ -66,7 +66,8 @@ impl PushCase {
         }
         point("start_px", self.start_px)?;
         point("end_px", self.end_px)?;
-        if !(self.length_px() >= 1.0) {
+        // Finite points (checked above) give a finite length.
+        if self.length_px() < 1.0 {
             bail!(
                 "fields `start_px`, `end_px`: the push has length {:.3} px (at least 1 px is \
                  needed to have a direction)",
@@ -109,7 +110,9 @@ fn polyline(field: &str, points: &[[f64; 2]], min: usize) -> Result<()> {
     for (i, p) in points.iter().enumerate() {
         point(&format!("{field}[{i}]"), *p)?;
     }
-    if min >= 2 && points.windows(2).all(|w| w[0] == w[1]) {
+    // Points closer than a hundredth of a pixel are one point: no edge through them.
+    let same = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) < 0.01;
+    if min >= 2 && points.windows(2).all(|w| same(w[0], w[1])) {
         bail!("field `{field}`: all its points are the same: no edge");
     }
     Ok(())

@@ -150,11 +150,19 @@ pub fn write_report(cases: &[PushCase], dir: &Path) -> Result<Scores> {
 /// the replay's error, at one height, each captioned with its error and the baselines'. No
 /// file when no case is scored.
 fn overview(scores: &Scores, dir: &Path) -> Result<()> {
-    let mut scored: Vec<&CaseScore> = scores.cases.iter().filter(|c| c.replay_px.is_some()).collect();
+    let mut scored: Vec<&CaseScore> = scores
+        .cases
+        .iter()
+        .filter(|c| c.replay_px.is_some())
+        .collect();
     if scored.is_empty() {
         return Ok(());
     }
-    scored.sort_by(|a, b| a.replay_px.unwrap_or(0.0).total_cmp(&b.replay_px.unwrap_or(0.0)));
+    scored.sort_by(|a, b| {
+        a.replay_px
+            .unwrap_or(0.0)
+            .total_cmp(&b.replay_px.unwrap_or(0.0))
+    });
     let at = |q: f64| scored[((scored.len() - 1) as f64 * q).round() as usize];
     let picks = [("p10", at(0.1)), ("median", at(0.5)), ("p90", at(0.9))];
     const HEIGHT_PX: u32 = 320;
@@ -162,15 +170,25 @@ fn overview(scores: &Scores, dir: &Path) -> Result<()> {
     const GAP_PX: u32 = 8;
     let mut tiles = Vec::new();
     for (_, c) in &picks {
-        let path = dir.join(IMAGES).join(format!("{}.overlay.png", file_stem(&c.id)));
+        let path = dir
+            .join(IMAGES)
+            .join(format!("{}.overlay.png", file_stem(&c.id)));
         let img = image::open(&path)
             .with_context(|| format!("reading {}", path.display()))?
             .to_rgb8();
-        let w = (f64::from(img.width()) * f64::from(HEIGHT_PX) / f64::from(img.height())).round() as u32;
-        tiles.push(imageops::resize(&img, w.max(1), HEIGHT_PX, FilterType::Triangle));
+        let w = (f64::from(img.width()) * f64::from(HEIGHT_PX) / f64::from(img.height())).round()
+            as u32;
+        tiles.push(imageops::resize(
+            &img,
+            w.max(1),
+            HEIGHT_PX,
+            FilterType::Triangle,
+        ));
     }
-    let width: u32 = tiles.iter().map(RgbImage::width).sum::<u32>() + GAP_PX * (tiles.len() as u32 - 1);
-    let mut canvas = RgbImage::from_pixel(width, HEIGHT_PX + CAPTION_PX, image::Rgb([255, 255, 255]));
+    let width: u32 =
+        tiles.iter().map(RgbImage::width).sum::<u32>() + GAP_PX * (tiles.len() as u32 - 1);
+    let mut canvas =
+        RgbImage::from_pixel(width, HEIGHT_PX + CAPTION_PX, image::Rgb([255, 255, 255]));
     let mut x = 0;
     let mut origins = Vec::new();
     for t in &tiles {
@@ -195,7 +213,11 @@ fn overview(scores: &Scores, dir: &Path) -> Result<()> {
             ))
             .map_err(err)?;
             root.draw(&Text::new(
-                format!("identity {} px, footprint {} px", f(c.identity_px), f(c.footprint_px)),
+                format!(
+                    "identity {} px, footprint {} px",
+                    f(c.identity_px),
+                    f(c.footprint_px)
+                ),
                 (x0 + 4, 22),
                 style.clone(),
             ))
