@@ -8,7 +8,6 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use sandservo::controller::plant::arm_config::ArmConfig;
 use sandservo::controller::plant::interrupt::StopRequest;
-use sandservo::scenes::Scene;
 use sandservo::sim_driver::{DriverOptions, serve};
 
 /// The simulator behind kinova-ros's topics and service.
