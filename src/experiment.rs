@@ -19,8 +19,8 @@ use sandservo_controller::dataset::collect::{CollectTarget, Collecting, collecti
 use sandservo_controller::plant::interrupt::{Interruptible, StopRequest, interruptible};
 use sandservo_controller::plant::sim::{SimPlant, SimPlantConfig};
 use sandservo_controller::shaping::{
-    Event, FolderRecorder, IterationRecord, Recorder, RunConfig, RunOptions, RunSummary, Shaper,
-    write_atomic,
+    Event, FolderRecorder, IterationRecord, PreparedRun, Recorder, RunConfig, RunOptions,
+    RunSummary, Shaper, write_atomic,
 };
 use sandservo_controller::vision::{Vision, Workspace};
 use sandservo_scenes::{PushStrategy, Scene};
@@ -223,11 +223,13 @@ impl Checked {
         arm: sandservo_controller::plant::arm_config::ArmConfig,
         desired: &image::RgbImage,
         stop: &StopRequest,
+        mut folder: PreparedRun,
         on_iteration: &mut dyn FnMut(&IterationRecord),
     ) -> Result<RunSummary> {
         use sandservo_controller::plant::kinova::KinovaPlant;
-        let out = self.experiment.out.clone();
+        let out = folder.dir().to_path_buf();
         let plant = KinovaPlant::connect(arm).context("connecting to the arm")?;
+        folder.clear().context("output folder")?;
         let mut plant = interruptible(plant, stop.clone());
         let mut recorder = Observed::create(&out, on_iteration)?;
         let summary = self
@@ -236,6 +238,7 @@ impl Checked {
             .context("shaping run on the arm")?;
         report::write_run_report(&out, &summary, None)
             .with_context(|| format!("writing the report in {}", out.display()))?;
+        folder.finish().context("output folder")?;
         Ok(summary)
     }
 
@@ -392,9 +395,23 @@ impl Built {
 
     /// Runs the loop into the output folder; `on_iteration` sees every record as it is made.
     /// Writes `summary.json`, `events.jsonl`, the images, `truth.json` and the report, also
-    /// for a run that was interrupted or aborted (see `summary.termination`).
-    pub fn run(mut self, on_iteration: &mut dyn FnMut(&IterationRecord)) -> Result<Outcome> {
-        let out = self.experiment.out.clone();
+    /// for a run that was interrupted or aborted (see `summary.termination`). `folder` (the
+    /// experiment's, from `shaping::prepare_output_folder`) loses its earlier run now, and
+    /// gets its completion marker after the report.
+    pub fn run(
+        mut self,
+        mut folder: PreparedRun,
+        on_iteration: &mut dyn FnMut(&IterationRecord),
+    ) -> Result<Outcome> {
+        let out = folder.dir().to_path_buf();
+        if out != self.experiment.out {
+            bail!(
+                "the folder prepared ({}) is not the experiment's ({})",
+                out.display(),
+                self.experiment.out.display()
+            );
+        }
+        folder.clear().context("output folder")?;
         let mut recorder = Observed::create(&out, on_iteration)?;
         let summary = self
             .shaper
@@ -427,6 +444,7 @@ impl Built {
         .with_context(|| format!("writing {}", truth_path.display()))?;
         let report = report::write_run_report(&out, &summary, Some(&truth))
             .with_context(|| format!("writing the report in {}", out.display()))?;
+        folder.finish().context("output folder")?;
         Ok(Outcome {
             summary,
             truth,

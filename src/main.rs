@@ -46,6 +46,20 @@ enum Command {
 }
 
 fn main() -> Result<()> {
+    // A long settling or action says where it stands (at most every 5 s, only when slow).
+    sandservo::sim::watch::set_progress_hook(|p| {
+        let resident = p.resident_bytes.map_or(String::new(), |b| {
+            format!(", {:.2} GiB resident", b as f64 / f64::from(1u32 << 30))
+        });
+        eprintln!(
+            "  {}: {:.2} of {:.2} s simulated, {} grains{resident}, {:.0} s so far",
+            p.phase,
+            p.done_s,
+            p.of_s,
+            p.grains,
+            p.wall.as_secs_f64()
+        );
+    });
     let cli = Cli::parse();
     match cli.command {
         Command::Scenes(args) => cli::scenes::run(&args),

@@ -293,10 +293,14 @@ pub struct TableRow {
     /// The sweep's overrides of the row (`path=value, ...`; empty in a benchmark).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub setting: String,
-    /// Runs (seeds) in the row.
+    /// Finished runs (seeds) in the row: the figures below are over these.
     pub runs: usize,
-    /// Runs that ended aborted (tool lost, timeout, vision failure).
+    /// Finished runs that ended aborted (tool lost, timeout, vision failure).
     pub aborted: usize,
+    /// Runs stopped by a signal before they finished: counted here, left out of every
+    /// figure (an interrupted run's `e_k` is wherever it was stopped).
+    #[serde(default)]
+    pub interrupted: usize,
     /// Final `e_k`.
     pub final_error: Option<MeanStd>,
     /// Iterations to termination (`k` at the end).
@@ -332,13 +336,23 @@ pub fn table(rows: &[RunRow], bench: &PolicyBench) -> Vec<TableRow> {
         .collect()
 }
 
-/// One row of the table over the runs `g` (at least one; all of one scene and strategy).
-pub fn summarize(g: &[&RunRow], setting: String) -> TableRow {
+/// The termination of a run stopped by a signal (`StopRule::Interrupted`'s serde name).
+pub const INTERRUPTED: &str = "interrupted";
+
+/// One row of the table over the runs `all` (at least one; all of one scene and strategy):
+/// the figures over the finished ones, the interrupted ones counted.
+pub fn summarize(all: &[&RunRow], setting: String) -> TableRow {
+    let g: Vec<&RunRow> = all
+        .iter()
+        .copied()
+        .filter(|r| r.termination != INTERRUPTED)
+        .collect();
     TableRow {
-        scene: g.first().map(|r| r.scene.clone()).unwrap_or_default(),
-        strategy: g.first().map(|r| r.strategy.clone()).unwrap_or_default(),
+        scene: all.first().map(|r| r.scene.clone()).unwrap_or_default(),
+        strategy: all.first().map(|r| r.strategy.clone()).unwrap_or_default(),
         setting,
         runs: g.len(),
+        interrupted: all.len() - g.len(),
         aborted: g.iter().filter(|r| r.termination == "aborted").count(),
         final_error: MeanStd::of(g.iter().map(|r| r.final_error)),
         iterations: MeanStd::of(g.iter().map(|r| f64::from(r.k_end))),
@@ -545,17 +559,27 @@ impl PolicyBench {
         let checked = experiment.check(stop)?;
         std::fs::create_dir_all(dir.parent().unwrap_or(dir))
             .with_context(|| format!("creating {}", dir.display()))?;
-        if let OutputFolder::Finished { .. } = prepare_output_folder(dir, ExistingOutput::Resume)? {
-            let (summary, truth) = report::read_run(dir)?;
-            checked.check_finished(&summary)?;
-            return Ok((RunRow::new(&summary, truth.as_ref()), true));
-        }
+        sandservo_controller::shaping::claim(dir.parent().unwrap_or(dir))?;
+        let folder = match prepare_output_folder(dir, ExistingOutput::Resume)? {
+            OutputFolder::Finished { .. } => {
+                let (summary, truth) = report::read_run(dir)?;
+                checked.check_finished(&summary)?;
+                return Ok((RunRow::new(&summary, truth.as_ref()), true));
+            }
+            OutputFolder::Ready(folder) => folder,
+        };
         if stop.requested().is_some() {
+            folder.abandon();
             bail!("stopped before it started");
         }
-        let outcome = checked
-            .build_shared(stop, Some(&shared))?
-            .run(on_iteration)?;
+        let built = match checked.build_shared(stop, Some(&shared)) {
+            Ok(built) => built,
+            Err(e) => {
+                folder.abandon();
+                return Err(e);
+            }
+        };
+        let outcome = built.run(folder, on_iteration)?;
         Ok((RunRow::new(&outcome.summary, Some(&outcome.truth)), false))
     }
 
@@ -629,7 +653,7 @@ pub fn write_table_files(
         "scene,strategy,"
     });
     csv.push_str(
-        "runs,aborted,final_error_mean,final_error_std,iterations_mean,\
+        "runs,aborted,interrupted,final_error_mean,final_error_std,iterations_mean,\
          iterations_std,final_iou_mean,final_iou_std,final_height_rms_mm_mean,\
          final_height_rms_mm_std,final_shape_rms_mm_mean,final_shape_rms_mm_std,sim_s_mean,\
          sim_s_std,wall_s_mean,wall_s_std\n",
@@ -641,11 +665,12 @@ pub fn write_table_files(
             String::new()
         };
         csv.push_str(&format!(
-            "{},{},{setting}{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{setting}{},{},{},{},{},{},{},{},{},{}\n",
             csv_field(&t.scene),
             t.strategy,
             t.runs,
             t.aborted,
+            t.interrupted,
             ms(t.final_error),
             ms(t.iterations),
             ms(t.final_iou),
@@ -697,12 +722,13 @@ pub fn format_table(table: &[TableRow]) -> String {
         }
     };
     let mut s = format!(
-        "{:<16} {:<9} {}{:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
+        "{:<16} {:<9} {}{:>4} {:>7} {:>11} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
         "scene",
         "strategy",
         setting("setting"),
         "runs",
         "aborted",
+        "interrupted",
         "final e_k",
         "iterations",
         "final IoU",
@@ -713,12 +739,13 @@ pub fn format_table(table: &[TableRow]) -> String {
     );
     for t in table {
         s.push_str(&format!(
-            "{:<16} {:<9} {}{:>4} {:>7} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
+            "{:<16} {:<9} {}{:>4} {:>7} {:>11} {:>17} {:>13} {:>17} {:>15} {:>15} {:>15} {:>15}\n",
             t.scene,
             t.strategy,
             setting(&t.setting),
             t.runs,
             t.aborted,
+            t.interrupted,
             ms(t.final_error, 4),
             ms(t.iterations, 1),
             ms(t.final_iou, 3),

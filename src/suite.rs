@@ -818,6 +818,16 @@ pub fn write_suite_report(
         table,
     };
     let out = &bench.out;
+    // Listed in the folder's manifest before plotters draws them.
+    for name in [
+        "suite_push.png",
+        "suite_tap.png",
+        "suite_tap_height.png",
+        "suite_push_tap.png",
+        "suite_aggregate.png",
+    ] {
+        sandservo_controller::shaping::claim(&out.join(name))?;
+    }
     let of = |g: Group| -> Vec<&Curve> { data.curves.iter().filter(|c| c.group == g).collect() };
     let e_k = |c: &Curve| c.mean.iter().map(|m| m.mean).collect::<Vec<f64>>();
     let height = |c: &Curve| {

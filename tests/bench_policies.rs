@@ -175,7 +175,9 @@ fn the_table_is_the_mean_of_the_runs_and_a_rerun_reads_them_back() {
 
     // A rerun with other controller parameters does not read those runs back as its own: it
     // is refused, naming the folder and the parameter that differs, and nothing is rerun.
-    let params = out.join("nearest.json");
+    // Beside the benchmark's folder, not in it: a folder holds only the files its command
+    // wrote.
+    let params = out.with_extension("nearest.json");
     std::fs::write(&params, r#"{"push": {"matching": "nearest"}}"#).expect("params file");
     let other = bench(&out, &["--params", params.to_str().expect("utf-8 path")]);
     let stderr = String::from_utf8_lossy(&other.stderr);
@@ -199,6 +201,7 @@ fn the_table_is_the_mean_of_the_runs_and_a_rerun_reads_them_back() {
         "{test}: the finished run is left as it was"
     );
     let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&params);
 }
 
 #[test]

@@ -115,6 +115,42 @@ proptest! {
         }
     }
 
+    /// Any servo field of the params, scene-owned or not, with any value: a field the scene
+    /// sets (`ServoParams::SCENE_FIELDS`) is refused naming its scene field, whatever the value;
+    /// any other is read or refused naming it, never silently dropped.
+    #[test]
+    fn servo_fields_take_effect_or_are_refused(
+        field in prop_oneof![
+            (0usize..9).prop_map(|i| sandservo::controller::params::ServoParams::SCENE_FIELDS[i].0),
+            Just("servo.reach_threshold_px"),
+            Just("servo.leg_timeout_s"),
+        ],
+        value in prop_oneof![Just("0.03".to_string()), Just("-1".to_string()), Just("[1, 2]".to_string()),
+            any::<f64>().prop_map(|v| format!("{v:e}"))],
+    ) {
+        let key = field.trim_start_matches("servo.");
+        let json = format!(r#"{{"servo": {{"{key}": {value}}}}}"#);
+        let owned = sandservo::controller::params::ServoParams::SCENE_FIELDS
+            .iter()
+            .find(|(f, _)| *f == field);
+        match Params::from_json(&json) {
+            Ok(p) => {
+                prop_assert!(owned.is_none(), "{field} accepted");
+                let got = serde_json::to_value(&p.servo).expect("json")[key].clone();
+                let want: serde_json::Value = serde_json::from_str(&value).expect("value");
+                prop_assert!((got.as_f64().unwrap_or(f64::NAN) - want.as_f64().unwrap_or(f64::NAN)).abs() < 1e-9 * want.as_f64().unwrap_or(1.0).abs().max(1.0), "{field}: {got} vs {want}");
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                match owned {
+                    Some((_, scene_field)) => prop_assert!(msg.contains(scene_field.split(' ').next().unwrap_or(scene_field)), "{msg}"),
+                    // A range names the field; a wrong type is serde's message.
+                    None => prop_assert!(msg.contains(key) || msg.contains("invalid type"), "{msg}"),
+                }
+            }
+        }
+    }
+
     /// Images of any small size and content: the error and the vision pipeline return a
     /// value or an error, never a panic.
     #[test]

@@ -130,6 +130,16 @@ pub enum ControllerError {
         /// What failed.
         message: String,
     },
+    /// A folder another process is writing (one writer per folder).
+    #[error(
+        "{path}: in use by {holder}: one writer per folder; wait for it or choose another folder"
+    )]
+    FolderBusy {
+        /// The folder.
+        path: String,
+        /// Who holds it (process, host, command, since when).
+        holder: String,
+    },
 }
 
 /// The crate's result type.

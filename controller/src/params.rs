@@ -40,6 +40,44 @@ pub struct Params {
 }
 
 impl Params {
+    /// Refuses a params file (or override) that sets a field the scene owns
+    /// ([`ServoParams::SCENE_FIELDS`]), naming the scene field to set instead. `value` is the
+    /// file's JSON (only the keys it names count, not the defaults).
+    pub fn refuse_scene_fields(value: &serde_json::Value) -> Result<(), ControllerError> {
+        for (field, scene_field) in ServoParams::SCENE_FIELDS {
+            let key = field.trim_start_matches("servo.");
+            if value.get("servo").and_then(|s| s.get(key)).is_some() {
+                return Err(ControllerError::InvalidParam {
+                    name: field,
+                    reason: format!(
+                        "the scene sets this for every run (its `{scene_field}`): set it in the \
+                         scene file, or in a sweep as `scene.{}`",
+                        scene_field.split(' ').next().unwrap_or(scene_field)
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads a params file's JSON (any subset of `Params`), refusing unknown fields and the
+    /// fields the scene owns, and validates it.
+    pub fn from_json(text: &str) -> Result<Self, ControllerError> {
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| ControllerError::InvalidParam {
+                name: "params",
+                reason: format!("not JSON: {e}"),
+            })?;
+        Self::refuse_scene_fields(&value)?;
+        let params: Self =
+            serde_json::from_value(value).map_err(|e| ControllerError::InvalidParam {
+                name: "params",
+                reason: e.to_string(),
+            })?;
+        params.validate()?;
+        Ok(params)
+    }
+
     /// Checks that every number is usable (positive sizes, at least two contour samples,
     /// ordered HSV bounds, 2..=256 histogram bins).
     pub fn validate(&self) -> Result<(), ControllerError> {
@@ -614,6 +652,21 @@ impl Default for ServoParams {
 }
 
 impl ServoParams {
+    /// The fields the scene owns (`params` field, the scene field that sets it): every run
+    /// takes them from the scene ([`Self::apply_scene`]), so a params file that sets one is
+    /// refused ([`Params::refuse_scene_fields`]) rather than silently overwritten.
+    pub const SCENE_FIELDS: [(&'static str, &'static str); 9] = [
+        ("servo.speed_xy_m_per_s", "robot.speed_xy_m_per_s"),
+        ("servo.speed_z_m_per_s", "robot.speed_z_m_per_s"),
+        ("servo.yaw_rate_rad_per_s", "robot.yaw_rate_rad_per_s"),
+        ("servo.home_px", "robot.home_px"),
+        ("servo.home_height_m", "robot.travel_height_m"),
+        ("servo.travel_height_m", "robot.travel_height_m"),
+        ("servo.push_height_m", "robot.push_height_m"),
+        ("servo.tap_height_m", "robot.tap_height_m"),
+        ("servo.mounting", "robot.base_yaw_rad and camera.yaw_rad"),
+    ];
+
     /// Takes the robot's numbers from a scene: speeds, heights and home pixel from `robot`,
     /// and the mounting from the base and camera yaws ([`Mounting::from_yaws`]).
     pub fn apply_scene(

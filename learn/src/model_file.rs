@@ -93,6 +93,27 @@ pub fn weights_sha256(mlp: &Mlp) -> Result<String> {
     Ok(hex(&h.finalize()))
 }
 
+/// The first tensor of `mlp` that holds a NaN or an infinity, if any.
+fn first_non_finite_tensor(mlp: &Mlp) -> Result<Option<String>> {
+    let tensors = mlp.tensors()?;
+    for i in 0..mlp.sizes().len() - 1 {
+        for name in [weight_name(i), bias_name(i)] {
+            let t = tensors
+                .get(&name)
+                .ok_or_else(|| LearnError::Config(format!("no tensor {name}")))?;
+            if !t
+                .flatten_all()?
+                .to_vec1::<f32>()?
+                .iter()
+                .all(|x| x.is_finite())
+            {
+                return Ok(Some(name));
+            }
+        }
+    }
+    Ok(None)
+}
+
 /// The description of a model.
 pub fn meta_of(net: &PushNet) -> Result<ModelMeta> {
     Ok(ModelMeta {
@@ -182,6 +203,13 @@ pub fn from_parts(meta: &ModelMeta, safetensors: &[u8], what: &Path) -> Result<P
         LearnError::Config(m) => file_err(what, format!("{m} (layers {:?})", meta.layers)),
         other => other,
     })?;
+    // A NaN or infinite weight would surface only at the first push, after the set-up.
+    if let Some(name) = first_non_finite_tensor(&mlp)? {
+        return Err(file_err(
+            what,
+            format!("tensor {name} holds a non-finite weight (NaN or infinity)"),
+        ));
+    }
     let hash = weights_sha256(&mlp)?;
     if hash != meta.weights_sha256 {
         return Err(file_err(

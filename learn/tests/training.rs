@@ -331,6 +331,28 @@ fn bad_model_files_are_refused_with_named_errors() {
     let e = load_err(&p);
     assert!(e.contains("not a model description"), "{e}");
 
+    // A NaN weight (its hash matching, as a diverged training would save it) is refused at
+    // load, not at the first push after the set-up.
+    let p = saved_model(&dir);
+    let mut tensors =
+        candle_core::safetensors::load(&p, &candle_core::Device::Cpu).expect("tensors");
+    let w = &tensors["layers.0.weight"];
+    let nan = (w.ones_like().expect("ones") * f64::NAN).expect("nan");
+    tensors.insert("layers.0.weight".into(), nan);
+    candle_core::safetensors::save(&tensors, &p).expect("saves");
+    let meta: ModelMeta =
+        serde_json::from_str(&std::fs::read_to_string(meta_path(&p)).expect("meta"))
+            .expect("parses");
+    let layers = meta.layers;
+    let mlp = sandservo_learn::network::Mlp::from_tensors(&layers, &tensors).expect("mlp");
+    let hash = model_file::weights_sha256(&mlp).expect("hash");
+    edit_meta(&p, |m| m.weights_sha256 = hash);
+    let e = load_err(&p);
+    assert!(
+        e.contains("layers.0.weight") && e.contains("non-finite"),
+        "{e}"
+    );
+
     let e = load_err(&dir.join("missing.safetensors"));
     assert!(e.contains("missing.json"), "{e}");
     let e = load_err(&dir.join("model.bin"));

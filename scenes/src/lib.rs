@@ -421,6 +421,14 @@ pub struct RobotSpec {
     pub yaw_rate_rad_per_s: f64,
 }
 
+impl RobotSpec {
+    /// The arm's saturation of the tool's horizontal and vertical speed, m/s: the Kinova
+    /// Mico's Cartesian limit (~0.2 m/s), and the simulated tool's (`sim::ToolLimits`).
+    pub const MAX_SPEED_M_PER_S: f64 = 0.2;
+    /// The arm's saturation of the tool's yaw rate, rad/s (the simulated tool's too).
+    pub const MAX_YAW_RATE_RAD_PER_S: f64 = 1.5;
+}
+
 impl Default for RobotSpec {
     fn default() -> Self {
         Self {
@@ -605,7 +613,7 @@ pub fn read_text_capped(path: &Path, max_bytes: u64) -> Result<String, String> {
         .map_err(|e| e.to_string())?;
     if bytes.len() as u64 > max_bytes {
         return Err(format!(
-            "larger than {} MiB: not a scene or parameter file",
+            "larger than {} MiB, the most a file of this kind may be",
             max_bytes >> 20
         ));
     }

@@ -1,6 +1,6 @@
 //! Validation of scene files at the boundary: every error names the file and the field.
 
-use crate::{InitialSand, RegionM, Scene, ScriptedAction, Target};
+use crate::{InitialSand, RegionM, RobotSpec, Scene, ScriptedAction, Target};
 use std::path::{Path, PathBuf};
 
 /// How far inside the image the home pixel must lie, px: the tool tip's image is ~30 x 40 px
@@ -471,9 +471,36 @@ impl Scene {
                 "must be above the push and tap heights",
             ));
         }
-        c.positive("robot.speed_xy_m_per_s", r.speed_xy_m_per_s)?;
-        c.positive("robot.speed_z_m_per_s", r.speed_z_m_per_s)?;
-        c.positive("robot.yaw_rate_rad_per_s", r.yaw_rate_rad_per_s)?;
+        // Above the arm's own saturation a servo loop would be commanded speeds it never
+        // reaches (a waypoint overshot or never reached, found only after the set-up).
+        for (field, v, max, unit) in [
+            (
+                "robot.speed_xy_m_per_s",
+                r.speed_xy_m_per_s,
+                RobotSpec::MAX_SPEED_M_PER_S,
+                "m/s",
+            ),
+            (
+                "robot.speed_z_m_per_s",
+                r.speed_z_m_per_s,
+                RobotSpec::MAX_SPEED_M_PER_S,
+                "m/s",
+            ),
+            (
+                "robot.yaw_rate_rad_per_s",
+                r.yaw_rate_rad_per_s,
+                RobotSpec::MAX_YAW_RATE_RAD_PER_S,
+                "rad/s",
+            ),
+        ] {
+            c.positive(field, v)?;
+            if v > max {
+                return Err(c.fail(
+                    field,
+                    format!("{v} {unit} is above the arm's limit of {max} {unit}"),
+                ));
+            }
+        }
 
         if !self.workspace_px.is_empty() && self.workspace_px.len() < 3 {
             return Err(c.fail(

@@ -36,11 +36,31 @@ impl NeighbourGrid {
             hi = [0.0; 3];
         }
         self.origin_m = lo;
-        for a in 0..3 {
-            // Clamp the extent so that a stray grain cannot make the grid huge.
-            let n = ((hi[a] - lo[a]) / cell_m).floor() as usize + 1;
-            self.dims[a] = n.clamp(1, 4096);
+        // A grain flung far away (frictionless sand splashing out of the box and falling)
+        // would stretch a grid of `cell_m` cells to billions of cells: past
+        // `max_cells(grains)` the cells grow instead. Larger cells still hold every pair
+        // within `cell_m` in neighbouring cells; a bed in the box never comes near the cap.
+        let cap = max_cells(centers.len());
+        let mut cell = cell_m;
+        loop {
+            for a in 0..3 {
+                let n = ((hi[a] - lo[a]) / cell).floor();
+                self.dims[a] = if n.is_finite() && n >= 0.0 {
+                    (n as usize).saturating_add(1).min(cap)
+                } else {
+                    1
+                };
+            }
+            let ncell = self
+                .dims
+                .iter()
+                .fold(1usize, |acc, d| acc.saturating_mul(*d));
+            if ncell <= cap {
+                break;
+            }
+            cell *= ((ncell as f32 / cap as f32).cbrt()).max(1.01);
         }
+        self.cell_m = cell;
         let ncell = self.dims[0] * self.dims[1] * self.dims[2];
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
@@ -63,6 +83,12 @@ impl NeighbourGrid {
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
+    }
+
+    /// The cells in use (`dims` multiplied out).
+    #[cfg(test)]
+    fn cells(&self) -> usize {
+        self.dims.iter().product()
     }
 
     fn coords(&self, p: &[f32; 3]) -> [usize; 3] {
@@ -99,6 +125,12 @@ impl NeighbourGrid {
     }
 }
 
+/// The most cells a grid over `grains` grain centres may have: 64 per grain (a settled bed
+/// needs about 10), at least 2^15.
+fn max_cells(grains: usize) -> usize {
+    grains.saturating_mul(64).max(1 << 15)
+}
+
 /// The bridge force law for one pair: magnitude in newtons (>= 0, attractive).
 #[inline]
 pub(crate) fn bridge_force_n(center_distance_m: f32, radius_m: f32, gap_m: f32, f_c_n: f32) -> f32 {
@@ -123,6 +155,37 @@ mod tests {
         assert!((bridge_force_n(0.0059, r, g, 1.0) - 1.0).abs() < 1e-6);
         assert!((bridge_force_n(0.006 + 0.00015, r, g, 1.0) - 0.5).abs() < 1e-3);
         assert!(bridge_force_n(0.006 + 0.00031, r, g, 1.0) <= 0.0);
+    }
+
+    #[test]
+    fn a_grain_flung_far_away_does_not_blow_the_grid_up() {
+        // A bed of 400 grains and one 100 m below it: 4096^3 cells of 8 mm before the cap.
+        let mut pts: Vec<[f32; 3]> = (0..400)
+            .map(|i| {
+                let f = i as f32;
+                [(f * 0.37).sin() * 0.05, (f * 0.73).cos() * 0.05, 0.01]
+            })
+            .collect();
+        pts.push([0.0, 0.0, -100.0]);
+        let mut grid = NeighbourGrid::default();
+        grid.rebuild(&pts, 0.008);
+        assert!(
+            grid.cells() <= max_cells(pts.len()),
+            "{} cells",
+            grid.cells()
+        );
+        // Still every neighbour: grain 0 finds the ones within a cell of it.
+        let mut found = Vec::new();
+        grid.for_each_near(&pts[0], |j| found.push(j));
+        for (j, p) in pts.iter().enumerate() {
+            let d: f32 = (0..3)
+                .map(|a| (p[a] - pts[0][a]).powi(2))
+                .sum::<f32>()
+                .sqrt();
+            if d < 0.008 {
+                assert!(found.contains(&j), "neighbour {j} at {d} m missed");
+            }
+        }
     }
 
     #[test]

@@ -34,6 +34,28 @@ pub enum SimError {
         /// What went wrong.
         message: String,
     },
+    /// A long loop (settling, an action, coming to rest) outgrew the memory bound before it
+    /// ended ([`crate::watch`]).
+    #[error(
+        "{phase} ({grains} grains) did not settle within bounds: {done_s:.2} of {of_s:.2} s \
+         simulated, resident memory {resident_gib:.1} GiB over the {limit_gib:.1} GiB bound \
+         (SANDSERVO_SIM_MEMORY_GIB; default half this machine's memory): use coarser grains \
+         (material.grain_radius_m), less sand, or a less extreme material"
+    )]
+    Unbounded {
+        /// What did not settle.
+        phase: &'static str,
+        /// Grains in the world.
+        grains: usize,
+        /// Simulated time spent, s.
+        done_s: f64,
+        /// The loop's bound in simulated time, s.
+        of_s: f64,
+        /// Resident memory, GiB.
+        resident_gib: f64,
+        /// The bound, GiB.
+        limit_gib: f64,
+    },
     /// A snapshot does not belong to this world (different grain count or version).
     #[error("snapshot does not fit this world: {reason}")]
     SnapshotMismatch {

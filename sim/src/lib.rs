@@ -17,6 +17,7 @@ pub mod script;
 pub mod tool;
 pub mod truth;
 pub mod view;
+pub mod watch;
 pub mod world;
 
 pub use error::SimError;

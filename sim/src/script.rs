@@ -55,10 +55,12 @@ fn drive(
     control: &mut Control<'_>,
 ) -> Result<(), SimError> {
     let start = world.time_s();
+    let mut watch = crate::watch::Watch::new("a scripted tool move", timeout_s);
     loop {
         let Some(command) = control(world)? else {
             return Ok(());
         };
+        watch.check(world.grain_count(), world.time_s() - start)?;
         if world.time_s() - start > timeout_s {
             world.stop_tool();
             return Err(invalid("script", late(world)));
@@ -201,6 +203,6 @@ pub fn run_action(
         }
     }
     world.stop_tool();
-    world.settle_local(params.settle_max_s);
+    world.settle_local(params.settle_max_s)?;
     Ok(())
 }

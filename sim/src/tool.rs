@@ -157,9 +157,9 @@ pub struct ToolLimits {
 impl Default for ToolLimits {
     fn default() -> Self {
         Self {
-            max_speed_xy_m_per_s: 0.2,
-            max_speed_z_m_per_s: 0.2,
-            max_yaw_rate_rad_per_s: 1.5,
+            max_speed_xy_m_per_s: sandservo_scenes::RobotSpec::MAX_SPEED_M_PER_S,
+            max_speed_z_m_per_s: sandservo_scenes::RobotSpec::MAX_SPEED_M_PER_S,
+            max_yaw_rate_rad_per_s: sandservo_scenes::RobotSpec::MAX_YAW_RATE_RAD_PER_S,
             lag_time_constant_s: 0.0,
             watchdog_s: 0.1,
         }

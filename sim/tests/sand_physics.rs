@@ -250,7 +250,7 @@ fn pushing_moves_the_contour_by_the_push_and_piles_sand_ahead() {
         assert!(!inside, "grain {c:?} tunnelled into the tool at {tip:?}");
     }
     move_to(&mut w, [end_x, 0.0, 0.07], 0.05, 0.05, 10.0).expect("lift");
-    w.settle_local(2.0);
+    w.settle_local(2.0).expect("comes to rest");
     let front1 = front_x(&w, 0.004, band);
     let moved = front0 - front1;
     eprintln!("contour moved {:.1} mm for a 40 mm push", moved * 1e3);
@@ -618,7 +618,7 @@ fn push_six_cm_at(w: &mut SandWorld, y: f64) {
     move_to(w, [0.03, y, 0.002], 0.05, 0.05, 10.0).expect("descend");
     move_to(w, [end_x, y, 0.002], 0.05, 0.05, 30.0).expect("push");
     move_to(w, [end_x, y, 0.07], 0.05, 0.05, 10.0).expect("lift");
-    w.settle_local(2.0);
+    w.settle_local(2.0).expect("comes to rest");
 }
 
 /// Covered fraction of each 2 mm strip along `y` in `y_m` (cells over `x_m`), as text.

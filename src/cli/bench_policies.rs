@@ -93,7 +93,7 @@ pub fn run(args: &Args) -> Result<()> {
         out: args.out.clone(),
         setups: Default::default(),
     };
-    let (rows, failures, stop) = run_all(&bench, jobs)?;
+    let (_lock, rows, failures, stop) = run_all(&bench, "bench-policies", jobs)?;
     let table = bench.write_tables(&rows)?;
     print!("{}", format_table(&table));
     println!(
@@ -121,13 +121,23 @@ pub fn run(args: &Args) -> Result<()> {
 /// signal came).
 pub fn run_all(
     bench: &PolicyBench,
+    kind: &str,
     jobs: usize,
 ) -> Result<(
+    sandservo::controller::shaping::FolderLock,
     Vec<sandservo::policy_bench::RunRow>,
     Vec<String>,
     StopRequest,
 )> {
     bench.validate()?;
+    // One writer per folder, and only its own files in it (held until the caller has
+    // written the tables).
+    let lock = sandservo::controller::shaping::open_command_folder(
+        &bench.out,
+        kind,
+        &std::env::args().collect::<Vec<_>>().join(" "),
+    )
+    .with_context(|| format!("--out {}", bench.out.display()))?;
     set_opencv_threads(1)?;
     let stop = StopRequest::new();
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -211,5 +221,5 @@ pub fn run_all(
     let rows: Vec<_> = rows.into_iter().map(|(_, row)| row).collect();
     overall.finish_and_clear();
     let failures = failures.into_inner().unwrap_or_default();
-    Ok((rows, failures, stop))
+    Ok((lock, rows, failures, stop))
 }

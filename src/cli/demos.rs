@@ -142,6 +142,14 @@ fn record_demos(
         .map_err(anyhow::Error::msg)
         .context("--pushes")?;
     let frames_dir = out.join("frames");
+    // One writer, and only a recording's own files (the rule of every folder the tool
+    // writes): a `frames/` the user made is never deleted.
+    let _lock = sandservo::controller::shaping::open_command_folder(
+        out,
+        "demos",
+        &std::env::args().collect::<Vec<_>>().join(" "),
+    )
+    .with_context(|| format!("--out {}", out.display()))?;
     if out.join("demo.json").exists() || frames_dir.exists() {
         if !overwrite {
             bail!(
@@ -154,6 +162,7 @@ fn record_demos(
                 .with_context(|| format!("removing {}", frames_dir.display()))?;
         }
     }
+    sandservo::controller::shaping::claim(&frames_dir)?;
     std::fs::create_dir_all(&frames_dir)
         .with_context(|| format!("creating {}", frames_dir.display()))?;
     set_opencv_threads(1)?;

@@ -62,5 +62,5 @@ pub fn read_params(path: Option<&Path>) -> Result<Params> {
     let text = read_text_capped(path, MAX_SCENE_FILE_BYTES)
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("reading params {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("params file {}", path.display()))
+    Params::from_json(&text).with_context(|| format!("params file {}", path.display()))
 }

@@ -199,7 +199,7 @@ fn replay_into(
     jobs: usize,
 ) -> Result<Scores> {
     let cases = read_cases(cases_path)?;
-    open_folder(dir, settings)?;
+    let _lock = open_folder(dir, settings)?;
     sandservo::controller::set_opencv_threads(1)?;
     let bar = bar(cases.len(), "cases");
     let outcome = replay_cases(&cases, settings, dir, jobs, &|done, _, id| {
@@ -284,10 +284,18 @@ pub fn run(args: &Args) -> Result<()> {
                 .collect::<Result<Vec<_>>>()?;
             let jobs = jobs_or_cores(*jobs)?;
             let points = calibrate::grid_points(&base, &axes)?;
-            std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+            // One writer, and only its own files (each grid point's replay folder, the
+            // calibration and its charts): the rule of every folder the tool writes.
+            let _lock = sandservo::controller::shaping::open_command_folder(
+                out,
+                "pushes-calibrate",
+                &std::env::args().collect::<Vec<_>>().join(" "),
+            )
+            .with_context(|| format!("--out {}", out.display()))?;
             let mut results = Vec::new();
             for (i, p) in points.iter().enumerate() {
                 eprintln!("pushes: grid point {}/{}: {}", i + 1, points.len(), p.label);
+                sandservo::controller::shaping::claim(&out.join(&p.folder))?;
                 let scores = replay_into(cases, &out.join(&p.folder), &p.settings, jobs)?;
                 results.push(scores);
             }

@@ -4,7 +4,8 @@ use anyhow::{Context, Result, bail};
 use sandservo::scenes::Target;
 use sandservo::sim::camera::Camera;
 use sandservo::sim::render::{CameraEffects, DepthImage, RenderConfig, Renderer};
-use sandservo::sim::scenario::apply_scripted_target;
+use sandservo::sim::scenario::{DESIRED_FRAME_INDEX, apply_scripted_target};
+use sandservo::sim::world::home_position_m;
 use sandservo::sim::{SandWorld, SimConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -83,9 +84,17 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         let mut world = SandWorld::with_config(&scene, SimConfig::default())
             .with_context(|| format!("scene {}: building and settling the sand", scene.name))?;
+        // Each photograph its own sensor noise, the one the run's would have: `I*` the
+        // desired image's draw, the initial state the first frame's (`I_1`), tool at home.
         if args.desired {
             apply_scripted_target(&mut world, &scene)
                 .with_context(|| format!("scene {}: making the desired shape", scene.name))?;
+            renderer.set_frame_index(DESIRED_FRAME_INDEX);
+        } else {
+            world
+                .place_tool(home_position_m(&scene)?, 0.0)
+                .with_context(|| format!("scene {}: parking the tool at home", scene.name))?;
+            renderer.set_frame_index(0);
         }
         let frame = renderer.render(&world.view()).context("rendering")?;
         (frame.rgb, Some(frame.depth_m))

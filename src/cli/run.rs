@@ -34,7 +34,11 @@ Output folder (--out, default runs/SCENE-sSEED):
                  time in physics and rendering
   report.html    the page to open: the image strip with each action drawn, e_k and the ground
                  truth against k, the actions with their times (report_*.png beside it, the
-                 plotted numbers in report_data.json)";
+                 plotted numbers in report_data.json)
+  .sandservo-files  the names this run wrote (only these are ever replaced or deleted: a
+                 folder holding anything else is refused, whatever the flag)
+  .lock          held while a command writes the folder (a second one is refused)
+  .finished      written last: without it the run did not finish (--resume reruns it)";
 
 #[derive(Debug, clap::Args)]
 #[command(after_help = AFTER_HELP)]
@@ -107,16 +111,6 @@ pub struct Args {
     /// safely); an interrupted or aborted one is replaced.
     #[arg(long)]
     pub resume: bool,
-}
-
-/// Removes the output folder when it is dropped empty: a run refused or failed before writing
-/// anything leaves no folder behind (`remove_dir` removes empty folders only).
-struct EmptyFolderGuard(PathBuf);
-
-impl Drop for EmptyFolderGuard {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir(&self.0);
-    }
 }
 
 /// The exit status of a run stopped by `signal` (the shell's convention, 128 + signal).
@@ -219,8 +213,8 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         ExistingOutput::Refuse
     };
-    match prepare_output_folder(&out, existing).context("output folder")? {
-        OutputFolder::Ready => {}
+    let folder = match prepare_output_folder(&out, existing).context("output folder")? {
+        OutputFolder::Ready(folder) => folder,
         OutputFolder::Finished { rule, k } => {
             let (summary, _) = sandservo::report::read_run(&out)?;
             checked.check_finished(&summary)?;
@@ -231,20 +225,26 @@ pub fn run(args: &Args) -> Result<()> {
             );
             return Ok(());
         }
-    }
-    let _guard = EmptyFolderGuard(out.clone());
+    };
     if let Some(arm) = arm {
         immediate_exit.store(false, Ordering::SeqCst);
-        return run_on_arm(checked, arm, args, &stop, &out);
+        return run_on_arm(checked, arm, args, &stop, folder);
     }
 
     eprintln!("building scene `{scene_name}` (settling the sand, making I*) ...");
-    let built = checked.build(&stop)?;
+    let built = match checked.build(&stop) {
+        Ok(built) => built,
+        Err(e) => {
+            // A failed set-up leaves the folder as it was (an earlier run whole).
+            folder.abandon();
+            return Err(e);
+        }
+    };
     let setup_wall_secs = t0.elapsed().as_secs_f64();
     if let Some(signal) = stop.requested() {
-        // Stopped during the set-up: nothing was written.
+        // Stopped during the set-up: nothing was written (an earlier run is kept whole).
         eprintln!("interrupted (signal {signal}) during the set-up: nothing written");
-        let _ = std::fs::remove_dir(&out);
+        folder.abandon();
         std::process::exit(interrupted_status(signal));
     }
     // From here a first signal stops the run cleanly; a second exits at once.
@@ -260,7 +260,7 @@ pub fn run(args: &Args) -> Result<()> {
         built.grains(),
         out.display()
     );
-    let outcome = built.run(&mut |record| {
+    let outcome = built.run(folder, &mut |record| {
         bar.set_message(format!("e_{} = {:.3}", record.k, record.error));
         bar.inc(1);
     });
@@ -290,6 +290,17 @@ pub fn run(args: &Args) -> Result<()> {
         std::process::exit(interrupted_status(signal));
     }
 
+    if let Some(signal) = stop.requested() {
+        // The signal came after the loop had ended (while the report was written): the run
+        // is whole, but the caller asked to stop and is told so.
+        print_trajectory(&summary);
+        eprintln!(
+            "interrupted (signal {signal}) after the loop ended: the run is finished and all \
+             its files are in {}",
+            out.display()
+        );
+        std::process::exit(interrupted_status(signal));
+    }
     print_trajectory(&summary);
     if let (Some(a), Some(b)) = (truth.iou_initial, truth.iou_final) {
         println!("ground-truth sand-mask IoU with the desired state: {a:.3} -> {b:.3}");
@@ -350,16 +361,24 @@ fn run_on_arm(
     arm: ArmConfig,
     args: &Args,
     stop: &StopRequest,
-    out: &std::path::Path,
+    folder: sandservo::controller::shaping::PreparedRun,
 ) -> Result<()> {
-    let desired = ArmConfig::desired_image(args.desired.as_deref(), &checked.experiment().scene)?;
+    let out = folder.dir().to_path_buf();
+    let desired =
+        match ArmConfig::desired_image(args.desired.as_deref(), &checked.experiment().scene) {
+            Ok(d) => d,
+            Err(e) => {
+                folder.abandon();
+                return Err(e.into());
+            }
+        };
     eprintln!(
         "running on {} ({}, master {}) ...",
         arm.robot_name,
         if arm.dry_run { "dry run" } else { "live" },
         arm.ros.master_uri
     );
-    let summary = checked.run_on_arm(arm, &desired, stop, &mut |record| {
+    let summary = checked.run_on_arm(arm, &desired, stop, folder, &mut |record| {
         eprintln!("e_{} = {:.3}", record.k, record.error);
     })?;
     print_trajectory(&summary);
@@ -383,8 +402,9 @@ fn run_on_arm(
     arm: ArmConfig,
     _args: &Args,
     _stop: &StopRequest,
-    _out: &std::path::Path,
+    folder: sandservo::controller::shaping::PreparedRun,
 ) -> Result<()> {
+    folder.abandon();
     Ok(arm.require_build()?)
 }
 

@@ -117,7 +117,7 @@ pub fn run(args: &Args) -> Result<()> {
         out: args.out.clone(),
     });
     let started = std::time::Instant::now();
-    let (rows, failures, stop) = super::bench_policies::run_all(&bench, jobs)?;
+    let (_lock, rows, failures, stop) = super::bench_policies::run_all(&bench, "suite", jobs)?;
     let table = bench.write_tables(&rows)?;
     if let Some(signal) = stop.requested() {
         eprintln!("interrupted (signal {signal}): the finished runs are kept; rerun to resume");

@@ -95,11 +95,15 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: &Args) -> Result<()> {
-    if args.out.exists() && !args.overwrite {
-        anyhow::bail!(
-            "{} exists (pass --overwrite to replace it)",
-            args.out.display()
-        );
+    // The model is two files: either one there is replaced only with --overwrite.
+    for path in [args.out.clone(), model_file::meta_path(&args.out)] {
+        if path.exists() && !args.overwrite {
+            anyhow::bail!(
+                "{} exists (pass --overwrite to replace the model {})",
+                path.display(),
+                args.out.display()
+            );
+        }
     }
     // The output name is checked before the minutes of training.
     if args.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {

@@ -86,10 +86,19 @@ struct Report {
     warnings: Vec<String>,
 }
 
-fn load(path: &Path) -> Result<image::RgbImage> {
-    Ok(image::open(path)
-        .with_context(|| format!("reading image {}", path.display()))?
-        .to_rgb8())
+/// Reads an image as RGB; one without colour (grey, grey + alpha) is read with R = G = B, and
+/// said so in `warnings`: the sand mask is an HSV segmentation, which a grey image defeats.
+fn load(path: &Path, warnings: &mut Vec<String>) -> Result<image::RgbImage> {
+    let image = image::open(path).with_context(|| format!("reading image {}", path.display()))?;
+    if !image.color().has_color() {
+        warnings.push(format!(
+            "{}: a {:?} image without colour, read as RGB with R = G = B: the sand mask (an HSV \
+             segmentation of the camera's colour) is unreliable on it",
+            path.display(),
+            image.color()
+        ));
+    }
+    Ok(image.to_rgb8())
 }
 
 fn workspace(flat: &[f64]) -> Result<Workspace> {
@@ -117,10 +126,10 @@ pub fn run(args: &Args) -> Result<()> {
         workspace(&args.workspace_px)?,
     )
     .context("controller parameters")?;
-    let current = vision
-        .frame(&load(&args.image)?)
-        .with_context(|| format!("vision on {}", args.image.display()))?;
     let mut warnings = Vec::new();
+    let current = vision
+        .frame(&load(&args.image, &mut warnings)?)
+        .with_context(|| format!("vision on {}", args.image.display()))?;
     let (tool_centroid_px, tool_area_px, tool_not_visible) = match current.tool() {
         ToolDetection::Visible(b) => (Some(b.centroid_px), Some(b.area_px), None),
         ToolDetection::NotVisible(why) => (None, None, Some(why.to_string())),
@@ -148,7 +157,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     if let Some(path) = &args.desired {
         let desired = vision
-            .frame(&load(path)?)
+            .frame(&load(path, &mut warnings)?)
             .with_context(|| format!("vision on {}", path.display()))?;
         let what = || format!("{} vs {}", args.image.display(), path.display());
         report.error = Some(vision.image_error(&current, &desired).with_context(what)?);

@@ -258,8 +258,11 @@ pub fn write_calibration(
         }),
     };
     let path = dir.join("calibration.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&out)?)
-        .with_context(|| format!("writing {}", path.display()))?;
+    sandservo_controller::shaping::write_atomic(
+        &path,
+        serde_json::to_string_pretty(&out)?.as_bytes(),
+    )
+    .with_context(|| format!("writing {}", path.display()))?;
     let mut names: Vec<&str> = points
         .iter()
         .filter_map(|p| p.axis.as_ref().map(|a| a.0.as_str()))
@@ -321,6 +324,8 @@ fn chart(
         ));
     }
     let path = dir.join(format!("calibration_{name}.png"));
+    // Listed in the folder's manifest before plotters draws it.
+    sandservo_controller::shaping::claim(&path)?;
     let what = path.display().to_string();
     let err = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {what}: {e}");
     let xs = along.iter().map(|a| a.0);

@@ -106,10 +106,34 @@ fn drop_cut_line(path: &Path) -> Result<()> {
 }
 
 /// Opens (or creates) `dir` for `settings`: a new or empty folder is started, a folder
-/// started with the same settings is resumed, anything else is refused untouched.
-pub fn open_folder(dir: &Path, settings: &ReplaySettings) -> Result<()> {
+/// started with the same settings is resumed, anything else is refused untouched. The folder
+/// is locked for the caller while the returned lock lives (one writer per folder: a second
+/// replay into it is refused, naming the first).
+pub fn open_folder(
+    dir: &Path,
+    settings: &ReplaySettings,
+) -> Result<sandservo_controller::shaping::FolderLock> {
+    check_folder(dir, settings)?;
+    let lock = sandservo_controller::shaping::FolderLock::acquire(
+        dir,
+        &std::env::args().collect::<Vec<_>>().join(" "),
+    )
+    .with_context(|| format!("replay folder {}", dir.display()))?;
+    // Checked again under the lock.
+    check_folder(dir, settings)?;
     let settings_path = dir.join(SETTINGS);
-    let want = serde_json::to_string_pretty(settings)?;
+    if !settings_path.exists() {
+        std::fs::create_dir_all(dir.join(IMAGES))
+            .with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::write(&settings_path, serde_json::to_string_pretty(settings)?)
+            .with_context(|| format!("writing {}", settings_path.display()))?;
+    }
+    Ok(lock)
+}
+
+/// [`open_folder`]'s check: a replay folder of `settings`, or a new or empty one.
+fn check_folder(dir: &Path, settings: &ReplaySettings) -> Result<()> {
+    let settings_path = dir.join(SETTINGS);
     if settings_path.exists() {
         let text = std::fs::read_to_string(&settings_path)
             .with_context(|| format!("reading {}", settings_path.display()))?;
@@ -130,20 +154,22 @@ pub fn open_folder(dir: &Path, settings: &ReplaySettings) -> Result<()> {
         return Ok(());
     }
     if dir.exists() {
-        let mut entries =
+        let entries =
             std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?;
-        if entries.next().is_some() {
-            bail!(
-                "{} exists and is not a replay folder (no {SETTINGS}): nothing written; name \
-                 a new or empty folder",
-                dir.display()
-            );
+        for e in entries {
+            let name = e?.file_name();
+            // The lock (and images/) of a replay that stopped before its settings were
+            // written are its own.
+            if name != sandservo_controller::shaping::LOCK_FILE && name != IMAGES {
+                bail!(
+                    "{} exists and is not a replay folder (no {SETTINGS}; it holds {}): \
+                     nothing written; name a new or empty folder",
+                    dir.display(),
+                    name.to_string_lossy()
+                );
+            }
         }
     }
-    std::fs::create_dir_all(dir.join(IMAGES))
-        .with_context(|| format!("creating {}", dir.display()))?;
-    std::fs::write(&settings_path, want)
-        .with_context(|| format!("writing {}", settings_path.display()))?;
     Ok(())
 }
 
@@ -310,4 +336,35 @@ pub fn file_stem(id: &str) -> String {
         .map(|c| if plain(c) { c } else { '_' })
         .collect();
     format!("{}-{hex}", cleaned.trim_start_matches('.'))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_replay_folder_has_one_writer_and_refuses_other_settings_or_files() {
+        let dir =
+            std::env::temp_dir().join(format!("sandservo-replay-open-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let settings = ReplaySettings::default();
+        let lock = open_folder(&dir, &settings).expect("a new folder");
+        let err = open_folder(&dir, &settings).expect_err("a second writer");
+        assert!(format!("{err:#}").contains("in use by"), "{err:#}");
+        drop(lock);
+        drop(open_folder(&dir, &settings).expect("resumed once free"));
+        let other = ReplaySettings {
+            seed: settings.seed + 1,
+            ..settings.clone()
+        };
+        let err = open_folder(&dir, &other).expect_err("other settings");
+        assert!(format!("{err:#}").contains("other settings"), "{err:#}");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("notes.txt"), "mine").expect("file");
+        let err = open_folder(&dir, &settings).expect_err("a user's folder");
+        assert!(format!("{err:#}").contains("notes.txt"), "{err:#}");
+        assert!(!dir.join(sandservo_controller::shaping::LOCK_FILE).exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -87,6 +87,11 @@ pub fn write_run_report(
     truth: Option<&TruthRecord>,
 ) -> Result<ReportFiles> {
     let data = RunReportData::new(summary, truth);
+    // Listed in the folder's manifest before any is drawn (the charts are written by
+    // plotters, not `write_atomic`).
+    for name in [REPORT_DATA, ERROR_CHART, TRUTH_CHART, STRIP, REPORT_HTML] {
+        sandservo_controller::shaping::claim(&dir.join(name))?;
+    }
     let data_path = dir.join(REPORT_DATA);
     write_atomic(&data_path, serde_json::to_string_pretty(&data)?.as_bytes())
         .with_context(|| format!("writing {}", data_path.display()))?;

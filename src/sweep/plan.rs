@@ -247,7 +247,7 @@ impl Plan {
                 let text = read_text_capped(&p, MAX_SCENE_FILE_BYTES)
                     .map_err(anyhow::Error::msg)
                     .with_context(|| format!("reading params {}", p.display()))?;
-                serde_json::from_str(&text).with_context(|| format!("params {}", p.display()))?
+                Params::from_json(&text).with_context(|| format!("params {}", p.display()))?
             }
             None => Params::default(),
         };
@@ -762,6 +762,17 @@ pub fn apply(scene: &Scene, params: &Params, setting: &Setting) -> Result<(Optio
                  scene fields go under `scene.`, e.g. `scene.protocol.alpha`)",
                 sections.join(", ")
             );
+            // A field the scene owns would be overwritten by the scene's: refused.
+            if let Some((_, scene_field)) = sandservo_controller::params::ServoParams::SCENE_FIELDS
+                .iter()
+                .find(|(field, _)| path == field || path.starts_with(&format!("{field}.")))
+            {
+                bail!(
+                    "`{path}`: the scene sets this for every run (its `{scene_field}`): sweep \
+                     `scene.{}` instead",
+                    scene_field.split(' ').next().unwrap_or(scene_field)
+                );
+            }
             set_path(&mut params_value, path, value.clone())
                 .with_context(|| format!("`{path}`: not a field of the params file"))?;
             params_changed = true;

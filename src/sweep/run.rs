@@ -10,14 +10,14 @@
 //! cell twice at once.
 
 use std::collections::BTreeMap;
-use std::fs::{File, TryLockError};
 use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
+use sandservo_controller::error::ControllerError;
 use sandservo_controller::plant::interrupt::StopRequest;
 use sandservo_controller::shaping::{
-    ExistingOutput, IterationRecord, OutputFolder, RunOptions, RunSummary, StopRule,
+    ExistingOutput, FolderLock, IterationRecord, OutputFolder, RunOptions, RunSummary, StopRule,
     prepare_output_folder, write_atomic,
 };
 use serde::{Deserialize, Serialize};
@@ -45,11 +45,8 @@ pub const RESULT_JSON: &str = "result.json";
 pub const FAILED_JSON: &str = "failed.json";
 /// The run's output folder inside a cell's.
 pub const RUN_DIR: &str = "run";
-/// Held while a process works on the cell.
-pub const LOCK_FILE: &str = ".lock";
-
-/// Whether the "no file locks here" warning was printed.
-static NO_LOCK_WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// Held while a process works on the cell (`shaping::FolderLock`, as on every folder).
+pub use sandservo_controller::shaping::LOCK_FILE;
 
 /// `cell.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -187,6 +184,26 @@ impl Sweep {
     /// Writes `OUT/plan.json` (atomically), saying how it relates to one already there.
     pub fn write_plan(&self) -> Result<PlanChange> {
         let path = self.out.join(PLAN_JSON);
+        // A sweep's folder is one with its plan, or a new or empty one: a folder of the
+        // user's is never written into (its shards write at once, so a sweep keeps no
+        // single-writer lock on the whole folder; its cells are locked one by one).
+        if !path.exists()
+            && let Ok(entries) = std::fs::read_dir(&self.out)
+        {
+            let mut names: Vec<String> = entries
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n != CELLS_DIR && !n.starts_with(PLAN_JSON))
+                .collect();
+            names.sort();
+            if let Some(first) = names.first() {
+                bail!(
+                    "{} holds `{first}` and no {PLAN_JSON}: not a sweep's folder; name a new or \
+                     empty one",
+                    self.out.display()
+                );
+            }
+        }
         std::fs::create_dir_all(self.out.join(CELLS_DIR))
             .with_context(|| format!("creating {}", self.out.display()))?;
         let change = if path.exists() {
@@ -407,31 +424,13 @@ impl Sweep {
             });
         }
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let lock_path = dir.join(LOCK_FILE);
-        let lock = File::options()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .with_context(|| format!("opening {}", lock_path.display()))?;
-        match lock.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => return Ok(Outcome::Busy),
-            // Lustre mounted without `flock`, some FUSE file systems: run unlocked, and say so
-            // once (overlapping submissions could then run a cell twice at once).
-            Err(TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => {
-                if !NO_LOCK_WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                    eprintln!(
-                        "warning: {} does not support file locks ({e}); cells run unlocked: do \
-                         not submit overlapping shards",
-                        self.out.display()
-                    );
-                }
-            }
-            Err(TryLockError::Error(e)) => {
-                return Err(e).with_context(|| format!("locking {}", lock_path.display()));
-            }
-        }
+        // The same lock as every folder's (`shaping::FolderLock`): a cell another shard is
+        // running is left to it.
+        let lock = match FolderLock::acquire(dir, &format!("sweep cell {}", cell.id)) {
+            Ok(lock) => lock,
+            Err(ControllerError::FolderBusy { .. }) => return Ok(Outcome::Busy),
+            Err(e) => return Err(e).with_context(|| format!("locking {}", dir.display())),
+        };
         // It may have finished while we waited for the lock.
         if let Some(result) = read_result(&result_path, &cell.id)? {
             return Ok(Outcome::Skipped {
@@ -467,18 +466,19 @@ impl Sweep {
         // redone: a result without IoU and height errors would stay so for good.
         let finished = match prepare_output_folder(&run_dir, ExistingOutput::Resume)? {
             OutputFolder::Finished { .. } => match report::read_run(&run_dir)? {
-                (summary, Some(truth)) => Some((summary, truth)),
-                (_, None) => {
-                    prepare_output_folder(&run_dir, ExistingOutput::Overwrite)?;
-                    None
-                }
+                (summary, Some(truth)) => Ok((summary, truth)),
+                (_, None) => match prepare_output_folder(&run_dir, ExistingOutput::Overwrite)? {
+                    OutputFolder::Ready(folder) => Err(folder),
+                    OutputFolder::Finished { .. } => bail!("{}: not finished", run_dir.display()),
+                },
             },
-            OutputFolder::Ready => None,
+            OutputFolder::Ready(folder) => Err(folder),
         };
         let (summary, truth, read_back, attempts) = match finished {
-            Some((summary, truth)) => (summary, Some(truth), true, earlier_attempts.max(1)),
-            None => {
+            Ok((summary, truth)) => (summary, Some(truth), true, earlier_attempts.max(1)),
+            Err(folder) => {
                 if stop.requested().is_some() {
+                    folder.abandon();
                     return Ok(Outcome::Interrupted);
                 }
                 let attempts = earlier_attempts + 1;
@@ -497,9 +497,14 @@ impl Sweep {
                     serde_json::to_string_pretty(&record)?.as_bytes(),
                 )
                 .with_context(|| format!("writing {}", cell_path.display()))?;
-                let outcome = checked
-                    .build_shared(stop, Some(shared))?
-                    .run(on_iteration)?;
+                let built = match checked.build_shared(stop, Some(shared)) {
+                    Ok(built) => built,
+                    Err(e) => {
+                        folder.abandon();
+                        return Err(e);
+                    }
+                };
+                let outcome = built.run(folder, on_iteration)?;
                 (outcome.summary, Some(outcome.truth), false, attempts)
             }
         };

@@ -91,13 +91,17 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
     }
     let mut shaper = Shaper::from_scene(&scene, params, &options)?.with_stop_request(stop.clone());
     shaper.check_ready()?;
-    if let OutputFolder::Finished { .. } = prepare_output_folder(&args.out, ExistingOutput::Refuse)?
-    {
-        return Err(format!("{} holds a finished run", args.out.display()).into());
-    }
-    let mut recorder = FolderRecorder::create(&args.out)?;
+    let mut folder = match prepare_output_folder(&args.out, ExistingOutput::Refuse)? {
+        OutputFolder::Ready(folder) => folder,
+        OutputFolder::Finished { .. } => {
+            return Err(format!("{} holds a finished run", args.out.display()).into());
+        }
+    };
     let mut plant = interruptible(KinovaPlant::connect(arm)?, stop.clone());
+    folder.clear()?;
+    let mut recorder = FolderRecorder::create(&args.out)?;
     let summary = shaper.run(&mut plant, &desired, &mut recorder)?;
+    folder.finish()?;
     let errors: Vec<String> = summary.errors.iter().map(|e| format!("{e:.3}")).collect();
     println!("e_k: {}", errors.join(" "));
     println!(

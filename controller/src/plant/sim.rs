@@ -237,7 +237,10 @@ impl Simulation for SimPlant {
     fn settle(&mut self) -> Result<(), PlantError> {
         self.world.stop_tool();
         let t = Instant::now();
-        let spent = self.world.settle_local(self.config.settle_max_s);
+        let spent = self
+            .world
+            .settle_local(self.config.settle_max_s)
+            .map_err(|e| PlantError::Sim(e.to_string()))?;
         self.times.physics += t.elapsed();
         self.clock_s = self.clock_s.max(self.world.time_s());
         // The image after settling is a new observation.

@@ -45,7 +45,11 @@ use crate::vision::{Frame, Vision, Workspace};
 use crate::{SeededRng, seeded_rng};
 use sandservo_scenes::{ActionKind, Protocol, PushStrategy, Scene, Selection, TerminationRule};
 
-pub use folder::{ExistingOutput, OutputFolder, prepare_output_folder, write_atomic};
+pub use folder::{
+    ExistingOutput, FINISHED_FILE, FolderLock, LOCK_FILE, MANIFEST_FILE, OutputFolder, PreparedRun,
+    RUN_FOLDER, claim, finished_run, open_command_folder, owned_entries, prepare_output_folder,
+    read_manifest, write_atomic,
+};
 pub use record::{
     ActionRecord, Event, EventKind, FolderRecorder, IterationRecord, IterationWallSplit,
     MemoryRecorder, NullRecorder, PushRecord, Recorder, RunSummary, Termination, WallTimes,

@@ -444,6 +444,7 @@ impl FolderRecorder {
     }
 
     fn save_png(&self, path: &Path, image: &RgbImage) -> Result<()> {
+        crate::shaping::claim(path)?;
         image.save(path).map_err(|e| io_err(path, e))
     }
 }
@@ -452,6 +453,7 @@ impl Recorder for FolderRecorder {
     fn start(&mut self, _: &RunConfig, desired: &RgbImage) -> Result<()> {
         self.save_png(&self.dir.join("desired.png"), desired)?;
         let path = self.dir.join("events.jsonl");
+        crate::shaping::claim(&path)?;
         let file = File::create(&path).map_err(|e| io_err(&path, e))?;
         self.events = Some(BufWriter::new(file));
         Ok(())

@@ -370,14 +370,22 @@ impl SandWorld {
         let start = self.time_s;
         let saved = self.config.all_dynamic;
         self.config.all_dynamic = true;
-        if !self.consolidated {
-            self.consolidate();
+        if !self.consolidated
+            && let Err(e) = self.consolidate()
+        {
+            self.config.all_dynamic = saved;
+            return Err(e);
         }
         let start_undamped = self.time_s;
+        let mut watch = crate::watch::Watch::new("settling the bed", max_s);
         while self.time_s - start_undamped < max_s {
             self.step();
             if self.time_s - start_undamped >= min_s && self.is_settled() {
                 break;
+            }
+            if let Err(e) = watch.check(self.grains.len(), self.time_s - start_undamped) {
+                self.config.all_dynamic = saved;
+                return Err(e);
             }
         }
         self.config.all_dynamic = saved;
@@ -393,18 +401,25 @@ impl SandWorld {
     /// [`SimConfig::consolidation_damping_per_s`]); grains are undamped afterwards. Only
     /// cohesive sand: without bridges nothing snaps, and damped dry grains come to rest
     /// jammed (a dry 4 cm cut wall then slumps 3.3 mm instead of 15 mm).
-    fn consolidate(&mut self) {
+    fn consolidate(&mut self) -> Result<(), SimError> {
         self.consolidated = true;
         let damping = self.config.consolidation_damping_per_s as Real;
         if !self.material.cohesion || damping <= 0.0 || self.config.consolidation_s <= 0.0 {
-            return;
+            return Ok(());
         }
         self.set_grain_damping(damping);
         let start = self.time_s;
+        let mut watch =
+            crate::watch::Watch::new("consolidating the bed", self.config.consolidation_s);
         while self.time_s - start < self.config.consolidation_s {
             self.step();
+            if let Err(e) = watch.check(self.grains.len(), self.time_s - start) {
+                self.set_grain_damping(0.0);
+                return Err(e);
+            }
         }
         self.set_grain_damping(0.0);
+        Ok(())
     }
 
     fn set_grain_damping(&mut self, damping_per_s: Real) {
@@ -418,15 +433,18 @@ impl SandWorld {
     /// With the tool still, steps until the dynamic grains have come to rest and been frozen by
     /// the activity window (or `max_s` passes): how an action ends early once nothing moves.
     /// Returns the simulated time spent.
-    pub fn settle_local(&mut self, max_s: f64) -> f64 {
+    /// Stops (an error naming it) when the sand outgrows the memory bound ([`crate::watch`]).
+    pub fn settle_local(&mut self, max_s: f64) -> Result<f64, SimError> {
         let start = self.time_s;
+        let mut watch = crate::watch::Watch::new("letting the sand come to rest", max_s);
         while self.time_s - start < max_s {
             let info = self.step();
             if !info.physics || (self.config.all_dynamic && self.is_settled()) {
                 break;
             }
+            watch.check(self.grains.len(), self.time_s - start)?;
         }
-        self.time_s - start
+        Ok(self.time_s - start)
     }
 
     fn refresh_dynamic_state(&mut self) {
