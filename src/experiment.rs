@@ -25,6 +25,7 @@ use sandservo_controller::shaping::{
 use sandservo_controller::vision::{Vision, Workspace};
 use sandservo_scenes::{PushStrategy, Scene};
 use sandservo_sim::SimConfig;
+use sandservo_sim::cache::DiskCache;
 use sandservo_sim::render::{CameraEffects, RenderConfig};
 use sandservo_sim::scenario;
 
@@ -81,6 +82,8 @@ pub struct Experiment {
     pub collect: Option<PathBuf>,
     /// The output folder (made ready by the caller: `shaping::prepare_output_folder`).
     pub out: PathBuf,
+    /// The set-up cache on disk (`None`: every set-up made afresh, as `--no-cache`).
+    pub cache: Option<Arc<DiskCache>>,
 }
 
 /// An experiment whose controller is built and checked; no sand yet.
@@ -99,6 +102,18 @@ pub struct Built {
     grains: usize,
     iou_initial: Option<f64>,
     setup_wall_secs: f64,
+    setup_source: SetupSource,
+}
+
+/// Where a run's set-up came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SetupSource {
+    /// Made now (the sand settled, the desired state's actions run).
+    Made,
+    /// Another run's of the same scene and seed in this process.
+    Shared,
+    /// Read from the set-up cache on disk.
+    Cache,
 }
 
 /// A finished (or stopped) experiment.
@@ -263,13 +278,46 @@ impl Checked {
             ..RenderConfig::default()
         };
         let sim = SimConfig::default();
+        let cache = self.experiment.cache.as_deref();
+        let key = cache
+            .map(|_| DiskCache::key(scene, &sim, &render))
+            .transpose()
+            .context("the set-up cache's key")?;
+        let cached = || cache.zip(key.as_deref()).and_then(|(c, k)| c.get(k));
+        // A set-up made now goes into the cache for the next run (a cache that cannot be
+        // written is said, not fatal: the run has its set-up).
+        let store = |setup: &scenario::SceneSetup| {
+            if let (Some(c), Some(k)) = (cache, key.as_deref())
+                && let Err(e) = c.put(k, setup)
+            {
+                eprintln!("warning: {e}");
+            }
+        };
+        let mut source = SetupSource::Made;
         let prepared = match shared {
-            None => scenario::prepare(scene, sim, render),
+            None => match cached() {
+                Some(s) => {
+                    source = SetupSource::Cache;
+                    scenario::prepare_from(scene, sim, render, &s)
+                }
+                None => scenario::prepare_with_setup(scene, sim, render).map(|(p, s)| {
+                    store(&s);
+                    p
+                }),
+            },
             Some(shared) => {
                 let mut setup = shared
                     .setup
                     .lock()
                     .unwrap_or_else(std::sync::PoisonError::into_inner);
+                if setup.is_none()
+                    && let Some(s) = cached()
+                {
+                    source = SetupSource::Cache;
+                    *setup = Some(s);
+                } else if setup.is_some() {
+                    source = SetupSource::Shared;
+                }
                 match setup.as_ref() {
                     Some(s) => scenario::prepare_from(scene, sim, render, s),
                     None => match shared_bed(shared.bed.as_deref(), scene, sim.clone()) {
@@ -278,6 +326,7 @@ impl Checked {
                         Err(e) => Err(e),
                     }
                     .map(|(p, s)| {
+                        store(&s);
                         *setup = Some(s);
                         p
                     }),
@@ -303,6 +352,7 @@ impl Checked {
             grains,
             iou_initial,
             setup_wall_secs: t0.elapsed().as_secs_f64(),
+            setup_source: source,
         })
     }
 }
@@ -383,7 +433,12 @@ impl Built {
         self.grains
     }
 
-    /// Wall seconds the set-up took.
+    /// Where the set-up came from (made, shared, the cache).
+    pub fn setup_source(&self) -> SetupSource {
+        self.setup_source
+    }
+
+    /// Wall seconds of the set-up.
     pub fn setup_wall_secs(&self) -> f64 {
         self.setup_wall_secs
     }

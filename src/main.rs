@@ -43,6 +43,8 @@ enum Command {
     /// Real pushes replayed in the simulator, scored against the real after-contours;
     /// the sand calibrated on them.
     Pushes(cli::pushes::Args),
+    /// The set-up cache on disk: list, size, clear.
+    Cache(cli::cache::Args),
 }
 
 fn main() -> Result<()> {
@@ -75,5 +77,6 @@ fn main() -> Result<()> {
         Command::Suite(args) => cli::suite::run(&args),
         Command::Sweep(args) => cli::sweep::run(&args),
         Command::Pushes(args) => cli::pushes::run(&args),
+        Command::Cache(args) => cli::cache::run(&args),
     }
 }

@@ -67,6 +67,8 @@ pub struct PolicyBench {
     /// Set-ups shared by the cells of one scene and seed (made once per pair: the strategies
     /// start from the same settled sand and `I*`).
     pub setups: SetupCache,
+    /// The set-up cache on disk (`None`: `--no-cache`).
+    pub disk_cache: Option<Arc<sandservo_sim::cache::DiskCache>>,
 }
 
 /// The set-ups of a benchmark's (scene, seed) pairs, each made by the first cell that needs it
@@ -555,6 +557,7 @@ impl PolicyBench {
             model: self.model.clone(),
             collect: None,
             out: dir.to_path_buf(),
+            cache: self.disk_cache.clone(),
         };
         let checked = experiment.check(stop)?;
         std::fs::create_dir_all(dir.parent().unwrap_or(dir))
@@ -824,6 +827,7 @@ mod tests {
             model: None,
             out: PathBuf::from("unused"),
             setups: SetupCache::default(),
+            disk_cache: None,
         };
         let share = |scene, seed| {
             bench

@@ -75,6 +75,8 @@ pub struct SuiteRuns {
     pub model: Option<PathBuf>,
     /// The suite's folder.
     pub out: PathBuf,
+    /// The set-up cache on disk (`None`: `--no-cache`).
+    pub disk_cache: Option<std::sync::Arc<sandservo_sim::cache::DiskCache>>,
 }
 
 impl SuiteScenes {
@@ -125,6 +127,7 @@ impl SuiteScenes {
             model: runs.model,
             out: runs.out,
             setups: Default::default(),
+            disk_cache: runs.disk_cache,
         }
     }
 }

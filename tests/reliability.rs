@@ -345,6 +345,7 @@ fn extreme_materials_set_up_within_bounds_or_stop_saying_why() {
         .args([
             "run",
             &frictionless.to_string_lossy(),
+            "--no-cache",
             "--max-iters",
             "1",
             "--out",
@@ -366,6 +367,7 @@ fn extreme_materials_set_up_within_bounds_or_stop_saying_why() {
         .args([
             "run",
             &fine_path.to_string_lossy(),
+            "--no-cache",
             "--max-iters",
             "1",
             "--out",
@@ -593,6 +595,7 @@ fn the_smaller_cases_are_refused_or_said() {
             "--max-iters",
             "1",
             "--overwrite",
+            "--no-cache",
             "--out",
             &ds,
         ])

@@ -56,6 +56,14 @@ pub enum SimError {
         /// The bound, GiB.
         limit_gib: f64,
     },
+    /// The set-up cache's folder or an entry could not be written or read.
+    #[error("set-up cache {}: {message}", path.display())]
+    Cache {
+        /// The file or folder.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// A snapshot does not belong to this world (different grain count or version).
     #[error("snapshot does not fit this world: {reason}")]
     SnapshotMismatch {

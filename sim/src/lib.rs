@@ -5,6 +5,7 @@
 //! It knows nothing of the controller: the controller sees only rendered images and the tool
 //! height, exactly as on the real arm.
 
+pub mod cache;
 pub mod camera;
 mod cohesion;
 pub mod error;

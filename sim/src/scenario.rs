@@ -84,6 +84,30 @@ pub struct SceneSetup {
     desired_heightmap: Option<Heightmap>,
 }
 
+impl SceneSetup {
+    /// A set-up from its parts (the set-up cache's entries).
+    pub(crate) fn from_parts(
+        world_state: Vec<u8>,
+        desired: RgbImage,
+        desired_heightmap: Option<Heightmap>,
+    ) -> Self {
+        Self {
+            world_state,
+            desired,
+            desired_heightmap,
+        }
+    }
+
+    /// Its parts: the world's snapshot, `I*` and `I*`'s ground truth.
+    pub(crate) fn parts(&self) -> (&[u8], &RgbImage, Option<&Heightmap>) {
+        (
+            &self.world_state,
+            &self.desired,
+            self.desired_heightmap.as_ref(),
+        )
+    }
+}
+
 impl std::fmt::Debug for SceneSetup {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SceneSetup")

@@ -51,6 +51,9 @@ pub struct Args {
     /// The benchmark's folder.
     #[arg(long, default_value = "runs/bench-policies")]
     pub out: PathBuf,
+    /// Make every set-up afresh, without the set-up cache (`sandservo cache`).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// Most seeds a benchmark may ask for (bounds a typo's run time).
@@ -92,6 +95,7 @@ pub fn run(args: &Args) -> Result<()> {
         model: args.model.clone(),
         out: args.out.clone(),
         setups: Default::default(),
+        disk_cache: super::disk_cache(args.no_cache)?,
     };
     let (_lock, rows, failures, stop) = run_all(&bench, "bench-policies", jobs)?;
     let table = bench.write_tables(&rows)?;

@@ -7,6 +7,7 @@ use sandservo::controller::Params;
 use sandservo::scenes::{MAX_SCENE_FILE_BYTES, read_text_capped};
 
 pub mod bench_policies;
+pub mod cache;
 pub mod dataset;
 pub mod demos;
 pub mod pushes;
@@ -51,6 +52,18 @@ pub fn in_joined_pool<R: Send>(jobs: usize, work: impl FnOnce() -> R + Send) -> 
         let _ = handle.join();
     }
     Ok(out)
+}
+
+/// The set-up cache on disk (`sandservo_sim::cache`), or none with `--no-cache`.
+pub fn disk_cache(
+    no_cache: bool,
+) -> Result<Option<std::sync::Arc<sandservo::sim::cache::DiskCache>>> {
+    if no_cache {
+        return Ok(None);
+    }
+    let cache = sandservo::sim::cache::DiskCache::from_env()
+        .context("the set-up cache (--no-cache runs without it)")?;
+    Ok(Some(std::sync::Arc::new(cache)))
 }
 
 /// The controller parameters of `--params FILE` (JSON, any subset of `Params`; at most

@@ -111,6 +111,10 @@ pub struct Args {
     /// safely); an interrupted or aborted one is replaced.
     #[arg(long)]
     pub resume: bool,
+    /// Make the set-up afresh, without reading or writing the set-up cache
+    /// (`sandservo cache`).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// The exit status of a run stopped by `signal` (the shell's convention, 128 + signal).
@@ -202,6 +206,11 @@ pub fn run(args: &Args) -> Result<()> {
         model: args.model.clone(),
         collect: args.collect.clone(),
         out: out.clone(),
+        cache: if arm.is_some() {
+            None
+        } else {
+            super::disk_cache(args.no_cache)?
+        },
     };
     let scene_name = experiment.scene.name.clone();
     // Everything that does not need the sand is checked before the sand is built.
@@ -241,6 +250,12 @@ pub fn run(args: &Args) -> Result<()> {
         }
     };
     let setup_wall_secs = t0.elapsed().as_secs_f64();
+    if built.setup_source() == sandservo::experiment::SetupSource::Cache {
+        eprintln!(
+            "set-up read from the cache ({:.1} s; --no-cache makes it afresh)",
+            built.setup_wall_secs()
+        );
+    }
     if let Some(signal) = stop.requested() {
         // Stopped during the set-up: nothing was written (an earlier run is kept whole).
         eprintln!("interrupted (signal {signal}) during the set-up: nothing written");

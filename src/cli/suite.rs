@@ -59,6 +59,9 @@ pub struct Args {
     /// The suite's folder.
     #[arg(long, default_value = "runs/suite-paper")]
     pub out: PathBuf,
+    /// Make every set-up afresh, without the set-up cache (`sandservo cache`).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// Runs the subcommand.
@@ -115,6 +118,7 @@ pub fn run(args: &Args) -> Result<()> {
         max_iterations: args.max_iters,
         model: args.model.clone(),
         out: args.out.clone(),
+        disk_cache: super::disk_cache(args.no_cache)?,
     });
     let started = std::time::Instant::now();
     let (_lock, rows, failures, stop) = super::bench_policies::run_all(&bench, "suite", jobs)?;

@@ -59,6 +59,9 @@ pub struct RunArgs {
     /// Runs at once (default: one per core).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Make every set-up afresh, without the set-up cache (`sandservo cache`).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// The other actions.
@@ -136,7 +139,8 @@ fn run_plan(path: &Path, args: &RunArgs) -> Result<()> {
     }
     let shard = args.shard.unwrap_or(Shard::ALL);
     plan.check_model()?;
-    let sweep = Sweep::new(plan, &out)?;
+    let mut sweep = Sweep::new(plan, &out)?;
+    sweep.disk_cache = super::disk_cache(args.no_cache)?;
     // A task of `sweep slurm`'s script reads a resolved plan inside the folder and leaves the
     // folder's plan.json alone.
     let reads_own_plan = path.extension().is_some_and(|e| e == "json")
@@ -306,7 +310,7 @@ fn write_script(
 ) -> Result<()> {
     let plan = Plan::load(path)?;
     let out = out.map_or_else(|| default_out(&plan), Path::to_path_buf);
-    std::fs::create_dir_all(out.join("logs"))
+    std::fs::create_dir_all(out.join(sandservo::sweep::run::LOGS_DIR))
         .with_context(|| format!("creating {}", out.display()))?;
     let out = out
         .canonicalize()
@@ -337,7 +341,7 @@ fn write_script(
         &plan_file,
         &out,
     )?;
-    let script_path = out.join("sweep.sbatch");
+    let script_path = out.join(sandservo::sweep::run::SCRIPT_FILE);
     sandservo::controller::shaping::write_atomic(&script_path, script.text.as_bytes())
         .with_context(|| format!("writing {}", script_path.display()))?;
     println!(

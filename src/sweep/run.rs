@@ -45,6 +45,10 @@ pub const RESULT_JSON: &str = "result.json";
 pub const FAILED_JSON: &str = "failed.json";
 /// The run's output folder inside a cell's.
 pub const RUN_DIR: &str = "run";
+/// The Slurm tasks' logs (`sweep slurm`).
+pub const LOGS_DIR: &str = "logs";
+/// The sbatch array script (`sweep slurm`).
+pub const SCRIPT_FILE: &str = "sweep.sbatch";
 /// Held while a process works on the cell (`shaping::FolderLock`, as on every folder).
 pub use sandservo_controller::shaping::LOCK_FILE;
 
@@ -135,6 +139,8 @@ pub struct Sweep {
     bed_plan: std::sync::OnceLock<ShardBeds>,
     /// The set-up and bed keys of each (variant, seed) asked for.
     keys: std::sync::Mutex<BTreeMap<(usize, u64), std::sync::Arc<CellKeys>>>,
+    /// The set-up cache on disk (default: where the environment says; `None`: `--no-cache`).
+    pub disk_cache: Option<std::sync::Arc<sandservo_sim::cache::DiskCache>>,
 }
 
 /// What a (variant, seed)'s set-up and settled bed are shared by: SHA-256s, hex.
@@ -178,6 +184,10 @@ impl Sweep {
             setups: SetupCache::default(),
             bed_plan: std::sync::OnceLock::new(),
             keys: Default::default(),
+            // No home folder (a bare batch node): no cache, the set-ups made as before.
+            disk_cache: sandservo_sim::cache::DiskCache::from_env()
+                .ok()
+                .map(std::sync::Arc::new),
         })
     }
 
@@ -193,7 +203,14 @@ impl Sweep {
             let mut names: Vec<String> = entries
                 .filter_map(|e| e.ok())
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n != CELLS_DIR && !n.starts_with(PLAN_JSON))
+                // The sweep's own names before its plan: `sweep slurm` makes `logs/` and
+                // writes its script first.
+                .filter(|n| {
+                    n != CELLS_DIR
+                        && n != LOGS_DIR
+                        && n != SCRIPT_FILE
+                        && !(n.starts_with("plan") && n.contains(".json"))
+                })
                 .collect();
             names.sort();
             if let Some(first) = names.first() {
@@ -460,6 +477,7 @@ impl Sweep {
             model: self.plan.model.clone(),
             collect: None,
             out: run_dir.clone(),
+            cache: self.disk_cache.clone(),
         };
         let checked = experiment.check(stop)?;
         // A run that finished but lost its ground truth (killed between the two writes) is

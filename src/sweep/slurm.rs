@@ -206,7 +206,7 @@ pub fn script(
         Ok(format!("'{s}'"))
     };
     let out_q = quote(out)?;
-    let logs = out.join("logs");
+    let logs = out.join(super::run::LOGS_DIR);
     // `#SBATCH` lines are not shell: no quoting there, so no spaces, and `%` is Slurm's.
     ensure!(
         !logs
@@ -225,7 +225,7 @@ pub fn script(
          again: finished runs are skipped,\n# interrupted ones redone. Then: sandservo sweep merge \
          {out_q}\n",
         plan.name,
-        quote(&out.join("sweep.sbatch"))?,
+        quote(&out.join(super::run::SCRIPT_FILE))?,
     ));
     text.push_str(&format!("#SBATCH --job-name=sandservo-{}\n", plan.name));
     text.push_str(&format!("#SBATCH --array=0-{}\n", shards - 1));

@@ -261,12 +261,22 @@ pub fn owned_entries(dir: &Path, kind: &str) -> Result<Vec<String>> {
         return Ok(names);
     }
     let Some((have, listed)) = manifest else {
+        // A run folder of a version before the manifests is told apart, and left alone too.
+        let older = if names
+            .iter()
+            .any(|n| n == "summary.json" || n == "table.json")
+        {
+            " (if an older sandservo wrote it, before folders kept this list, remove it by \
+             hand to reuse the name)"
+        } else {
+            ""
+        };
         return Err(io_err(
             dir,
             format!(
                 "holds `{}` and has no {MANIFEST_FILE} (the list of files sandservo wrote \
                  there): not touching a folder sandservo did not make; move its files or \
-                 choose another --out",
+                 choose another --out{older}",
                 names[0]
             ),
         ));
