@@ -333,9 +333,9 @@ fn scene_with(dir: &Path, name: &str, material_lines: &str) -> PathBuf {
     path
 }
 
-/// Item 5: frictionless sand (in range) sets up within a bounded memory (it grew to 1.5 GB
-/// and on: a grain flung out of the box stretched the cohesion grid), and a set-up over the
-/// memory bound stops with a message saying what did not settle, leaving no folder.
+/// Item 5: frictionless sand (in range) sets up within a bounded memory (a grain flung out
+/// of the box must not stretch the cohesion grid), and a set-up over the memory bound stops
+/// with a message saying what did not settle, leaving no folder.
 #[test]
 fn extreme_materials_set_up_within_bounds_or_stop_saying_why() {
     let test = "extreme_materials_set_up_within_bounds_or_stop_saying_why";
@@ -615,7 +615,7 @@ fn the_smaller_cases_are_refused_or_said() {
 }
 
 /// Item 9: a signal while the report is written: the run is whole (all its files, its
-/// completion marker) and the exit status says it was interrupted (it was 0).
+/// completion marker) and the exit status says it was interrupted.
 #[test]
 fn a_signal_while_the_report_is_written_is_reported() {
     let test = "a_signal_while_the_report_is_written_is_reported";
