@@ -78,40 +78,28 @@ fn check_weights_path(path: &Path) -> Result<()> {
 
 /// The weights' hash ([`ModelMeta::weights_sha256`]).
 pub fn weights_sha256(mlp: &Mlp) -> Result<String> {
+    weights_digest(mlp).map(|(hash, _)| hash)
+}
+
+/// [`weights_sha256`], and the first tensor holding a NaN or an infinity (one pass).
+fn weights_digest(mlp: &Mlp) -> Result<(String, Option<String>)> {
     let tensors = mlp.tensors()?;
     let mut h = Sha256::new();
+    let mut non_finite = None;
     for i in 0..mlp.sizes().len() - 1 {
         for name in [weight_name(i), bias_name(i)] {
             let t = tensors
                 .get(&name)
                 .ok_or_else(|| LearnError::Config(format!("no tensor {name}")))?;
             for x in t.flatten_all()?.to_vec1::<f32>()? {
+                if non_finite.is_none() && !x.is_finite() {
+                    non_finite = Some(name.clone());
+                }
                 h.update(x.to_le_bytes());
             }
         }
     }
-    Ok(hex(&h.finalize()))
-}
-
-/// The first tensor of `mlp` that holds a NaN or an infinity, if any.
-fn first_non_finite_tensor(mlp: &Mlp) -> Result<Option<String>> {
-    let tensors = mlp.tensors()?;
-    for i in 0..mlp.sizes().len() - 1 {
-        for name in [weight_name(i), bias_name(i)] {
-            let t = tensors
-                .get(&name)
-                .ok_or_else(|| LearnError::Config(format!("no tensor {name}")))?;
-            if !t
-                .flatten_all()?
-                .to_vec1::<f32>()?
-                .iter()
-                .all(|x| x.is_finite())
-            {
-                return Ok(Some(name));
-            }
-        }
-    }
-    Ok(None)
+    Ok((hex(&h.finalize()), non_finite))
 }
 
 /// The description of a model.
@@ -203,14 +191,14 @@ pub fn from_parts(meta: &ModelMeta, safetensors: &[u8], what: &Path) -> Result<P
         LearnError::Config(m) => file_err(what, format!("{m} (layers {:?})", meta.layers)),
         other => other,
     })?;
+    let (hash, non_finite) = weights_digest(&mlp)?;
     // A NaN or infinite weight would surface only at the first push, after the set-up.
-    if let Some(name) = first_non_finite_tensor(&mlp)? {
+    if let Some(name) = non_finite {
         return Err(file_err(
             what,
             format!("tensor {name} holds a non-finite weight (NaN or infinity)"),
         ));
     }
-    let hash = weights_sha256(&mlp)?;
     if hash != meta.weights_sha256 {
         return Err(file_err(
             what,

@@ -136,12 +136,8 @@ pub fn run_all(
     bench.validate()?;
     // One writer per folder, and only its own files in it (held until the caller has
     // written the tables).
-    let lock = sandservo::controller::shaping::open_command_folder(
-        &bench.out,
-        kind,
-        &std::env::args().collect::<Vec<_>>().join(" "),
-    )
-    .with_context(|| format!("--out {}", bench.out.display()))?;
+    let lock = sandservo::controller::shaping::open_command_folder(&bench.out, kind)
+        .with_context(|| format!("--out {}", bench.out.display()))?;
     set_opencv_threads(1)?;
     let stop = StopRequest::new();
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {

@@ -144,12 +144,8 @@ fn record_demos(
     let frames_dir = out.join("frames");
     // One writer, and only a recording's own files (the rule of every folder the tool
     // writes): a `frames/` the user made is never deleted.
-    let _lock = sandservo::controller::shaping::open_command_folder(
-        out,
-        "demos",
-        &std::env::args().collect::<Vec<_>>().join(" "),
-    )
-    .with_context(|| format!("--out {}", out.display()))?;
+    let _lock = sandservo::controller::shaping::open_command_folder(out, "demos")
+        .with_context(|| format!("--out {}", out.display()))?;
     if out.join("demo.json").exists() || frames_dir.exists() {
         if !overwrite {
             bail!(

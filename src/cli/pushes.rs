@@ -286,12 +286,9 @@ pub fn run(args: &Args) -> Result<()> {
             let points = calibrate::grid_points(&base, &axes)?;
             // One writer, and only its own files (each grid point's replay folder, the
             // calibration and its charts): the rule of every folder the tool writes.
-            let _lock = sandservo::controller::shaping::open_command_folder(
-                out,
-                "pushes-calibrate",
-                &std::env::args().collect::<Vec<_>>().join(" "),
-            )
-            .with_context(|| format!("--out {}", out.display()))?;
+            let _lock =
+                sandservo::controller::shaping::open_command_folder(out, "pushes-calibrate")
+                    .with_context(|| format!("--out {}", out.display()))?;
             let mut results = Vec::new();
             for (i, p) in points.iter().enumerate() {
                 eprintln!("pushes: grid point {}/{}: {}", i + 1, points.len(), p.label);

@@ -114,11 +114,8 @@ pub fn open_folder(
     settings: &ReplaySettings,
 ) -> Result<sandservo_controller::shaping::FolderLock> {
     check_folder(dir, settings)?;
-    let lock = sandservo_controller::shaping::FolderLock::acquire(
-        dir,
-        &std::env::args().collect::<Vec<_>>().join(" "),
-    )
-    .with_context(|| format!("replay folder {}", dir.display()))?;
+    let lock = sandservo_controller::shaping::FolderLock::acquire(dir)
+        .with_context(|| format!("replay folder {}", dir.display()))?;
     // Checked again under the lock.
     check_folder(dir, settings)?;
     let settings_path = dir.join(SETTINGS);

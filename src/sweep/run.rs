@@ -443,7 +443,7 @@ impl Sweep {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         // The same lock as every folder's (`shaping::FolderLock`): a cell another shard is
         // running is left to it.
-        let lock = match FolderLock::acquire(dir, &format!("sweep cell {}", cell.id)) {
+        let lock = match FolderLock::acquire(dir) {
             Ok(lock) => lock,
             Err(ControllerError::FolderBusy { .. }) => return Ok(Outcome::Busy),
             Err(e) => return Err(e).with_context(|| format!("locking {}", dir.display())),

@@ -88,9 +88,10 @@ pub struct FolderLock {
 static NO_LOCK_WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 impl FolderLock {
-    /// Creates `dir` if needed and locks it for `what` (a command line, for the message a
-    /// second writer gets). A folder another process holds is refused at once, naming it.
-    pub fn acquire(dir: &Path, what: &str) -> Result<Self> {
+    /// Creates `dir` if needed and locks it for this process (its command line goes into the
+    /// lock file, for the message a second writer gets). A folder another process holds is
+    /// refused at once, naming it.
+    pub fn acquire(dir: &Path) -> Result<Self> {
         fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let path = dir.join(LOCK_FILE);
         let mut file = File::options()
@@ -137,6 +138,7 @@ impl FolderLock {
         let host = fs::read_to_string("/proc/sys/kernel/hostname")
             .map(|h| h.trim().to_string())
             .unwrap_or_else(|_| "this host".into());
+        let what = std::env::args().collect::<Vec<_>>().join(" ");
         let text = format!(
             "pid {} on {host} ({what}), since unix time {since} s\n",
             std::process::id()
@@ -303,11 +305,11 @@ pub fn owned_entries(dir: &Path, kind: &str) -> Result<Vec<String>> {
 /// Locks `dir` for a multi-run command of `kind` (`bench-policies`, `suite`, ...) and checks
 /// it holds only that command's files (a new or empty folder gets a fresh manifest). The
 /// command then claims what it writes ([`claim`], [`write_atomic`]).
-pub fn open_command_folder(dir: &Path, kind: &str, what: &str) -> Result<FolderLock> {
+pub fn open_command_folder(dir: &Path, kind: &str) -> Result<FolderLock> {
     // Checked before the lock file is made (a refused folder gets nothing), and again under
     // the lock.
     owned_entries(dir, kind)?;
-    let lock = FolderLock::acquire(dir, what)?;
+    let lock = FolderLock::acquire(dir)?;
     owned_entries(dir, kind)?;
     if read_manifest(dir)?.is_none() {
         new_manifest(dir, kind)?;
@@ -395,8 +397,7 @@ pub fn prepare_output_folder(dir: &Path, existing: ExistingOutput) -> Result<Out
         ));
     }
     owned_entries(dir, RUN_FOLDER)?;
-    let what = std::env::args().collect::<Vec<_>>().join(" ");
-    let lock = FolderLock::acquire(dir, &what)?;
+    let lock = FolderLock::acquire(dir)?;
     // Checked again under the lock: another writer may have changed it meanwhile.
     let names = owned_entries(dir, RUN_FOLDER)?;
     if existing == ExistingOutput::Resume
@@ -546,7 +547,7 @@ mod tests {
             msg.contains(&format!("pid {}", std::process::id())),
             "{msg}"
         );
-        let err = open_command_folder(&dir, RUN_FOLDER, "test").expect_err("busy");
+        let err = open_command_folder(&dir, RUN_FOLDER).expect_err("busy");
         assert!(matches!(err, ControllerError::FolderBusy { .. }), "{err}");
         drop(run);
         ready(&dir, ExistingOutput::Overwrite).abandon();
@@ -567,14 +568,14 @@ mod tests {
     #[test]
     fn folders_of_another_kind_are_refused() {
         let dir = scratch("kind");
-        let lock = open_command_folder(&dir, "bench-policies", "test").expect("opened");
+        let lock = open_command_folder(&dir, "bench-policies").expect("opened");
         write_atomic(&dir.join("table.csv"), b"x").expect("written");
         drop(lock);
         let err = prepare_output_folder(&dir, ExistingOutput::Overwrite).expect_err("kind");
         assert!(err.to_string().contains("bench-policies"), "{err}");
-        let err = open_command_folder(&dir, "suite", "test").expect_err("kind");
+        let err = open_command_folder(&dir, "suite").expect_err("kind");
         assert!(err.to_string().contains("bench-policies"), "{err}");
-        open_command_folder(&dir, "bench-policies", "test").expect("its own kind");
+        open_command_folder(&dir, "bench-policies").expect("its own kind");
         let _ = fs::remove_dir_all(&dir);
     }
 
